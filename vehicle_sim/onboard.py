@@ -1,0 +1,110 @@
+"""What runs on one vehicle each control tick: sense obstacles, formation law,
+reference agent, tracker, physics. Pure: every input arrives as an argument.
+
+The in-process swarm runner and the vehicle process both call `onboard_tick`
+with the same kind of information (the leader state at the tick time, the
+neighbours' agent states at the tick time, the obstacles), so a lockstep
+multi-process run and an in-process run compute the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from vehicle_sim.control import Reference
+from vehicle_sim.formation import (
+    AgentState,
+    FormationGains,
+    LeaderState,
+    ObstacleContact,
+    formation_accel,
+    step_agent,
+)
+from vehicle_sim.obstacles import Obstacle
+from vehicle_sim.params import VehicleParams
+from vehicle_sim.rotation import Vec3
+from vehicle_sim.vehicle import NO_DISTURBANCE, Disturbance, VehicleState, control_tick
+
+
+@dataclass(frozen=True)
+class OnboardConfig:
+    vehicle: VehicleParams
+    formation: FormationGains
+    method: str = "proposed"
+    """"proposed" (nearest surface point, bounded repulsion) or "apf" (baseline)."""
+    disturbance: Disturbance = NO_DISTURBANCE
+
+
+class OnboardState(NamedTuple):
+    vehicle: VehicleState
+    agent: AgentState
+
+
+class TickInfo(NamedTuple):
+    """Diagnostics of one tick, for logs and metrics."""
+
+    accel_cmd_enu_mps2: Vec3
+    avoiding: bool
+    prohibited_vehicle: bool
+    prohibited_obstacle: bool
+
+
+def sense_obstacles(
+    obstacles: Sequence[Obstacle], t_s: float, pos_enu_m: Vec3, cfg: OnboardConfig
+) -> list[ObstacleContact]:
+    """Nearest points of the obstacles that can act on a vehicle at `pos_enu_m`."""
+    g = cfg.formation
+    reach = g.obstacle_zone.avoidance_m if cfg.method == "proposed" else g.apf_influence_m
+    out: list[ObstacleContact] = []
+    x, y, z = pos_enu_m
+    for ob in obstacles:
+        centre, _ = ob.pose_at(t_s)
+        if cfg.method == "apf":
+            dc = math.dist(centre, pos_enu_m) - ob.bounding_radius_m
+            if not dc < reach:
+                continue
+            hit = ob.nearest_enu(t_s, x, y, z)
+        else:
+            hit = ob.nearest_enu(t_s, x, y, z, max_distance_m=reach)
+        if hit is None:
+            continue
+        nearest, sd = hit
+        out.append(ObstacleContact(nearest, sd, centre, ob.bounding_radius_m))
+    return out
+
+
+def onboard_tick(
+    st: OnboardState,
+    t_s: float,
+    offset_enu_m: Vec3,
+    leader: LeaderState | None,
+    leader_weight: float,
+    neighbours: Sequence[tuple[float, AgentState, Vec3]],
+    others_pos_enu_m: Sequence[Vec3],
+    obstacles: Sequence[Obstacle],
+    cfg: OnboardConfig,
+) -> tuple[OnboardState, TickInfo]:
+    """One control period of one vehicle, from t_s to t_s + dt."""
+    dt = cfg.vehicle.rates.control_dt_s
+    contacts = sense_obstacles(obstacles, t_s, st.agent.pos_enu_m, cfg)
+    out = formation_accel(
+        st.agent,
+        offset_enu_m,
+        leader,
+        leader_weight,
+        neighbours,
+        others_pos_enu_m,
+        contacts,
+        cfg.formation,
+        cfg.method,
+    )
+    ref = Reference(st.agent.pos_enu_m, st.agent.vel_enu_mps, out.accel_enu_mps2, 0.0)
+    vehicle = control_tick(st.vehicle, ref, t_s, cfg.vehicle, cfg.disturbance)
+    agent = step_agent(st.agent, out.accel_enu_mps2, dt, cfg.formation.speed_max_mps)
+    info = TickInfo(
+        out.accel_enu_mps2, out.avoiding, out.prohibited_vehicle, out.prohibited_obstacle
+    )
+    return OnboardState(vehicle, agent), info
