@@ -34,6 +34,7 @@ where thrust, tilt or a rotor saturated (conditional integration).
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -187,6 +188,12 @@ def attitude_state_from(q_wxyz: Quat) -> AttitudeState:
 _COS_PITCH_MIN = 0.05  # keeps Pi(Theta) finite near |pitch| = 90 deg
 
 
+@functools.lru_cache(maxsize=64)
+def _filter_alpha(dt_s: float, tau_s: float) -> float:
+    """Exact discrete gain of a first-order filter over one step."""
+    return 1.0 - math.exp(-dt_s / tau_s)
+
+
 def attitude_control(
     q_wxyz: Quat,
     omega_body_radps: Vec3,
@@ -248,8 +255,8 @@ def attitude_control(
         jy * accy + (jx - jz) * p * r - jr * om_r * p,
         jz * accz + (jy - jx) * p * q,
     )
-    a_f = 1.0 - math.exp(-dt_s / tau_f)
-    a_r = 1.0 - math.exp(-dt_s / tau_r)
+    a_f = _filter_alpha(dt_s, tau_f)
+    a_r = _filter_alpha(dt_s, tau_r)
     new_tf = (
         tf[0] + a_f * (cmd.roll_rad - tf[0]),
         tf[1] + a_f * (cmd.pitch_rad - tf[1]),

@@ -61,9 +61,10 @@ def sense_obstacles(
     out: list[ObstacleContact] = []
     x, y, z = pos_enu_m
     for ob in obstacles:
-        centre, _ = ob.pose_at(t_s)
+        centre = ob.centroid_enu_at(t_s)
         if cfg.method == "apf":
-            dc = math.dist(centre, pos_enu_m) - ob.bounding_radius_m
+            # the classic APF sees a sphere about the centroid holding the whole mesh
+            dc = math.dist(centre, pos_enu_m) - ob.centroid_radius_m
             if not dc < reach:
                 continue
             hit = ob.nearest_enu(t_s, x, y, z)
@@ -72,7 +73,7 @@ def sense_obstacles(
         if hit is None:
             continue
         nearest, sd = hit
-        out.append(ObstacleContact(nearest, sd, centre, ob.bounding_radius_m))
+        out.append(ObstacleContact(nearest, sd, centre, ob.centroid_radius_m))
     return out
 
 

@@ -99,6 +99,8 @@ class ObstacleSpec(_Struct):
     mesh: str
     position_enu_m: Triple
     scale: Triple = (1.0, 1.0, 1.0)
+    mesh_offset_m: Triple = (0.0, 0.0, 0.0)
+    """Where the (scaled) mesh sits relative to the trajectory point, body frame."""
     velocity_enu_mps: Triple = (0.0, 0.0, 0.0)
     yaw_rad: float = 0.0
     yaw_rate_radps: float = 0.0
@@ -118,6 +120,8 @@ class ScenarioSpec(_Struct):
     rates: dict[str, float | str] = {}
     disturbance: DisturbanceSpec = DisturbanceSpec()
     obstacles: list[ObstacleSpec] = []
+    tracking_start_s: float = 15.0
+    """Tracking error counts from first assembly, or from here if that is later."""
     paper_results: dict[str, dict[str, float]] = {}
     """The paper's Table 2/3 figures for this scenario, keyed by method."""
 
@@ -140,6 +144,7 @@ class Scenario:
     disturbance: Disturbance
     obstacles: tuple[Obstacle, ...]
     paper_results: dict[str, dict[str, float]]
+    tracking_start_s: float = 15.0
 
     @property
     def n_vehicles(self) -> int:
@@ -277,6 +282,7 @@ def _build(spec: ScenarioSpec, path: Path) -> Scenario:
         disturbance,
         obstacles,
         dict(spec.paper_results),
+        spec.tracking_start_s,
     )
 
 
@@ -375,8 +381,14 @@ def _obstacle(o: ObstacleSpec, i: int, path: Path) -> Obstacle:
         raise ScenarioError(path, f"{field}.scale", "every scale factor must be > 0")
     mesh_path = resolve_mesh_path(o.mesh, path)
     mesh = load_mesh_file(mesh_path, f"{field}.mesh")
+    if any(o.mesh_offset_m):
+        mesh = mesh.copy()
+        mesh.vertices = mesh.vertices * np.asarray(o.scale) + np.asarray(o.mesh_offset_m)
+        scale: Triple = (1.0, 1.0, 1.0)
+    else:
+        scale = o.scale
     motion = ObstacleMotion(o.position_enu_m, o.velocity_enu_mps, o.yaw_rad, o.yaw_rate_radps)
     try:
-        return obstacle_from_trimesh(o.name, mesh, motion, o.scale)
+        return obstacle_from_trimesh(o.name, mesh, motion, scale)
     except ValueError as exc:
         raise ScenarioError(mesh_path, f"{field}.mesh", str(exc)) from None

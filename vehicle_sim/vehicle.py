@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 from vehicle_sim import dynamics
 from vehicle_sim.control import (
+    ZERO3,
     AttitudeCommand,
     AttitudeState,
     PositionState,
@@ -98,11 +99,13 @@ def control_tick(
     att = vs.attitude
     dt = rates.physics_dt_s
     saturated = False
-    use_dist = disturbance.active
     integrate = _INTEGRATORS[rates.integrator]
-    d_acc: Vec3 = (0.0, 0.0, 0.0)
-    d_ang: Vec3 = (0.0, 0.0, 0.0)
-    for k in range(rates.substeps):
+    # the paper's disturbance varies over tens of seconds: held over one tick
+    if disturbance.active and not body.landed:
+        d_acc, d_ang = disturbance.at(t_s)
+    else:
+        d_acc, d_ang = ZERO3, ZERO3
+    for _ in range(rates.substeps):
         torque, att = attitude_control(
             body.q_wxyz,
             body.omega_body_radps,
@@ -115,9 +118,5 @@ def control_tick(
             freeze_integrators=cmd.saturated or saturated or body.landed,
         )
         rotor_cmd, saturated = dynamics.mix(cmd.thrust_n, torque, air)
-        if use_dist and not body.landed:
-            d_acc, d_ang = disturbance.at(t_s + k * dt)
-        else:
-            d_acc, d_ang = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
         body = integrate(body, rotor_cmd, dt, air, d_acc, d_ang)
     return VehicleState(body, out.state, att, cmd, saturated, out.e1_m)

@@ -1,0 +1,143 @@
+"""`swarm-sitl run` and `swarm-sitl compare`: the whole swarm in one process.
+
+The shell around the pure core: loads the scenario, drives `simulate` with a
+progress bar, measures wall time, writes metrics.json, trajectory.npz, the
+plots and report.md into the output folder.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from swarm_sitl.metrics import MetricParams, compute_metrics
+from swarm_sitl.plots import write_plots
+from swarm_sitl.report import format_comparison_table, print_comparison_rich, write_report
+from vehicle_sim.scenario import Scenario, load_scenario
+from vehicle_sim.swarm import METHODS, simulate
+
+
+def metric_params(scn: Scenario) -> MetricParams:
+    g = scn.formation
+    return MetricParams(
+        body_radius_m=scn.vehicle.airframe.body_radius_m,
+        vehicle_prohibited_m=g.vehicle_zone.prohibited_m,
+        obstacle_prohibited_m=g.obstacle_zone.prohibited_m,
+        obstacle_avoidance_m=g.obstacle_zone.avoidance_m,
+        tracking_start_s=scn.tracking_start_s,
+    )
+
+
+def _json_ready(x: Any) -> Any:
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _json_ready(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_json_ready(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    return x
+
+
+def write_outputs(
+    out_dir: Path,
+    scn: Scenario,
+    method: str,
+    traj: Mapping[str, np.ndarray],
+    metrics: dict[str, Any],
+    plots: bool = True,
+) -> None:
+    """The files of one run: metrics.json, trajectory.npz, PNG plots, report.md."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(out_dir / "trajectory.npz", **traj)
+    (out_dir / "metrics.json").write_text(json.dumps(_json_ready(metrics), indent=2) + "\n")
+    pngs = write_plots(traj, out_dir, title=f"{scn.name} ({method})") if plots else []
+    paper = scn.paper_results.get(method, {})
+    notes = [
+        "Metric definitions: swarm_sitl/metrics.py (and README, 'Metrics').",
+        "Disturbances are accelerations (m/s^2, rad/s^2): see paper-notes item 6.",
+    ]
+    if paper:
+        notes.append(
+            "Paper (Table 2/3): " + ", ".join(f"{k} = {v}" for k, v in sorted(paper.items()))
+        )
+    write_report(
+        out_dir, scenario=scn.name, method=method, metrics=metrics, plots=pngs, notes=notes
+    )
+
+
+def run_one(
+    scenario: str | Scenario,
+    method: str,
+    out_dir: Path | None,
+    *,
+    duration_s: float | None = None,
+    plots: bool = True,
+    console: Console | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Simulate one scenario with one method; write the outputs if out_dir is given."""
+    scn = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    total = scn.duration_s if duration_s is None else duration_s
+    console = console or Console(stderr=True)
+    t0 = time.perf_counter()
+    with Progress(
+        TextColumn(f"[bold]{scn.name}[/] {method}"),
+        BarColumn(),
+        TextColumn("{task.completed:.1f}/{task.total:.0f} s sim"),
+        TimeElapsedColumn(),
+        console=console,
+        disable=not progress,
+        transient=True,
+    ) as bar:
+        task = bar.add_task("sim", total=total)
+        last = [0.0]
+
+        def tick(t_s: float) -> None:
+            if t_s - last[0] >= 1.0:
+                bar.update(task, completed=t_s)
+                last[0] = t_s
+
+        rec = simulate(scn, method, duration_s=total, progress=tick)
+    wall = time.perf_counter() - t0
+    traj = rec.as_arrays(scn)
+    traj["safety_distance_m"] = np.asarray(0.7)
+    metrics: dict[str, Any] = {"scenario": scn.name, "method": method}
+    metrics.update(compute_metrics(traj, metric_params(scn)))
+    metrics["wall_time_s"] = wall
+    metrics["real_time_factor"] = metrics["sim_time_s"] / wall if wall > 0 else math.inf
+    if out_dir is not None:
+        write_outputs(out_dir, scn, method, traj, metrics, plots)
+    return metrics
+
+
+def compare(
+    scenario: str, out_dir: Path | None, *, plots: bool = True, console: Console | None = None
+) -> list[dict[str, Any]]:
+    """Both methods on one scenario; the Table 2/3 comparison beside the paper's."""
+    scn = load_scenario(scenario)
+    console = console or Console()
+    rows = []
+    for method in METHODS:
+        sub = out_dir / method if out_dir is not None else None
+        m = run_one(scn, method, sub, plots=plots)
+        paper = scn.paper_results.get(method, {})
+        row = dict(m)
+        for k, v in paper.items():
+            row[f"paper_{k}"] = v
+        rows.append(row)
+    print_comparison_rich(rows, console)
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "comparison.md").write_text(format_comparison_table(rows) + "\n")
+        (out_dir / "comparison.json").write_text(json.dumps(_json_ready(rows), indent=2) + "\n")
+    return rows

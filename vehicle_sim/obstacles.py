@@ -1,0 +1,321 @@
+"""Obstacle geometry: signed distance and nearest surface point on triangle meshes.
+
+Frames. The world frame is ENU (x east, y north, z up), metres. Each obstacle has a
+body frame: the mesh frame, rotated by ``yaw_rad`` about +z and then translated to
+``pos_enu_m``, so ``p_enu = Rz(yaw) @ p_body + pos_enu_m``. Obstacles only yaw;
+there is no roll or pitch.
+
+Sign convention. Signed distance is positive outside the closed mesh, negative
+inside and zero on the surface. The mesh must therefore be watertight and
+consistently wound; inconsistent winding and inside-out meshes are repaired,
+open meshes raise ``ValueError``. Self-intersections are not checked.
+
+Why python-fcl. Measured on this machine (shared notes, performance section 4),
+one nearest-point query costs 300-9,000 us with ``trimesh.proximity.closest_point``
+(it rebuilds a KD-tree per call), 130-760 us with a cached KD-tree plus rtree, and
+8-21 us with an fcl ``BVHModel`` (OBBRSS) against a zero-radius sphere, with exact
+results. fcl sees the mesh as a triangle soup, so it gives the unsigned distance
+and the nearest triangle (``DistanceResult.b1``). The sign comes from the
+angle-weighted pseudo-normal of the closest feature (Baerentzen and Aanaes 2005):
+the closest face, edge or vertex of that triangle is classified from the query
+point with Ericson's Voronoi-region test, which also gives the exact closest point.
+
+fcl quirks handled here: ``DistanceResult`` keeps the minimum over all calls made
+with it, so it is reset before every call; ``nearest_points`` are in each object's
+local frame (the sphere side is its centre, hence ``[0, 0, 0]``); when the query
+point lies exactly on the surface fcl reports a contact and returns uninitialised
+memory as the nearest point and distance (``b1`` stays valid), which is one more
+reason to compute the point ourselves from ``b1``.
+
+This module is pure: no file I/O, no sockets, no clock.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+
+import fcl
+import numpy as np
+import trimesh
+
+Vec3 = tuple[float, float, float]
+
+_FLT_MAX = sys.float_info.max
+
+
+def _validated_mesh(vertices_m: np.ndarray, faces: np.ndarray) -> trimesh.Trimesh:
+    """Return a merged, watertight, consistently and outward wound copy, or raise."""
+    v = np.asarray(vertices_m, dtype=np.float64)
+    f = np.asarray(faces)
+    if v.ndim != 2 or v.shape[1] != 3 or len(v) < 4:
+        raise ValueError(f"vertices_m must have shape (V>=4, 3), got {v.shape}")
+    if f.ndim != 2 or f.shape[1] != 3 or len(f) < 4 or not np.issubdtype(f.dtype, np.integer):
+        raise ValueError(f"faces must be an integer array of shape (F>=4, 3), got {f.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError("vertices_m contains non-finite values")
+    if f.min() < 0 or f.max() >= len(v):
+        raise ValueError("faces index outside vertices_m")
+    # process=True merges duplicated vertices (STL files are triangle soups).
+    mesh = trimesh.Trimesh(vertices=v.copy(), faces=f.astype(np.int64), process=True)
+    if not mesh.is_watertight:
+        raise ValueError(
+            "mesh is not watertight: every edge must be shared by exactly two faces for the "
+            "signed distance (inside/outside) to be defined; close the holes first "
+            "(e.g. trimesh.repair.fill_holes) or use a closed mesh"
+        )
+    if not mesh.is_winding_consistent:
+        trimesh.repair.fix_winding(mesh)
+        if not mesh.is_winding_consistent:
+            raise ValueError("mesh winding is inconsistent and trimesh could not repair it")
+    if mesh.volume < 0.0:
+        mesh.invert()  # inside-out (or mirrored by a negative scale): make normals point out
+    double_area = np.linalg.norm(mesh.triangles_cross, axis=1)
+    extent_m = float(np.max(mesh.extents))
+    if np.any(double_area <= 1e-14 * extent_m**2):
+        raise ValueError(
+            "mesh has degenerate (zero-area) faces, which have no normal; remove them and "
+            "re-close the mesh before using it as an obstacle"
+        )
+    return mesh
+
+
+def _face_table(mesh: trimesh.Trimesh) -> np.ndarray:
+    """Per face: a, ab, ac, ab.ab, ab.ac, ac.ac, face normal, edge pseudo-normals
+    (ab, bc, ca) and vertex pseudo-normals (a, b, c): shape (F, 33)."""
+    tri = mesh.triangles
+    a, ab, ac = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    n_face = np.cross(ab, ac)
+    n_face /= np.linalg.norm(n_face, axis=1)[:, None]
+    # trimesh orders a face's edges (v0, v1), (v1, v2), (v2, v0); a watertight mesh has
+    # exactly two faces per edge, so the edge pseudo-normal is the sum of both normals.
+    edge_ids = mesh.faces_unique_edges
+    n_edge = np.zeros((len(mesh.edges_unique), 3))
+    np.add.at(n_edge, edge_ids.ravel(), np.repeat(n_face, 3, axis=0))
+    n_vert = np.zeros((len(mesh.vertices), 3))
+    weighted = n_face[:, None, :] * mesh.face_angles[:, :, None]
+    np.add.at(n_vert, mesh.faces.ravel(), weighted.reshape(-1, 3))
+    dots = np.stack(
+        [
+            np.einsum("ij,ij->i", ab, ab),
+            np.einsum("ij,ij->i", ab, ac),
+            np.einsum("ij,ij->i", ac, ac),
+        ],
+        axis=1,
+    )
+    table = np.hstack([a, ab, ac, dots, n_face, *n_edge[edge_ids].transpose(1, 0, 2)])
+    return np.ascontiguousarray(np.hstack([table, *n_vert[mesh.faces].transpose(1, 0, 2)]))
+
+
+class MeshDistance:
+    """Nearest surface point and signed distance to a closed mesh, in its body frame.
+
+    Not thread-safe: the fcl query objects are reused by every call."""
+
+    def __init__(self, vertices_m: np.ndarray, faces: np.ndarray) -> None:
+        mesh = _validated_mesh(vertices_m, faces)
+        self.vertices_m: np.ndarray = np.array(mesh.vertices, dtype=np.float64)
+        self.faces: np.ndarray = np.array(mesh.faces, dtype=np.int64)
+        self.vertices_m.flags.writeable = False
+        self.faces.flags.writeable = False
+        self.volume_m3: float = float(mesh.volume)
+        cx, cy, cz = (float(c) for c in mesh.center_mass)
+        self.centroid_body_m: Vec3 = (cx, cy, cz)
+        self._table = _face_table(mesh)
+        self._n_faces = len(self.faces)
+        bvh = fcl.BVHModel()  # python-fcl's BVHModel is BVHModel<OBBRSS>
+        bvh.beginModel(len(self.vertices_m), self._n_faces)
+        bvh.addSubModel(self.vertices_m, self.faces)
+        bvh.endModel()
+        # Both objects are reused across calls; the mesh stays at the identity pose so
+        # that fcl's body-frame conventions never matter.
+        self._mesh_obj = fcl.CollisionObject(bvh, fcl.Transform())
+        self._point_obj = fcl.CollisionObject(fcl.Sphere(0.0), fcl.Transform())
+        self._request = fcl.DistanceRequest(enable_nearest_points=False)
+        self._result = fcl.DistanceResult()
+        self._pos = np.zeros(3)
+
+    @property
+    def n_faces(self) -> int:
+        return self._n_faces
+
+    def nearest_face(self, x: float, y: float, z: float) -> int:
+        """Index of a face holding a nearest surface point to body-frame (x, y, z)."""
+        pos = self._pos
+        pos[0] = x
+        pos[1] = y
+        pos[2] = z
+        self._point_obj.setTranslation(pos)
+        result = self._result
+        result.min_distance = _FLT_MAX  # fcl only overwrites a result with a smaller minimum
+        result.b1 = -1
+        fcl.distance(self._mesh_obj, self._point_obj, self._request, result)
+        face = result.b1
+        if not 0 <= face < self._n_faces:
+            raise RuntimeError(f"fcl returned no valid nearest triangle (b1={face})")
+        return face
+
+    def nearest(self, x: float, y: float, z: float) -> tuple[Vec3, float]:
+        """(nearest surface point, signed distance in m) for body-frame (x, y, z) in m."""
+        (ax, ay, az, abx, aby, abz, acx, acy, acz, ab_ab, ab_ac, ac_ac, *normals) = self._table[
+            self.nearest_face(x, y, z)
+        ].tolist()
+        # Ericson, Real-Time Collision Detection 5.1.5, with ab = b - a, ac = c - a and
+        # d3..d6 rewritten from d1, d2 and the precomputed dot products.
+        px, py, pz = x - ax, y - ay, z - az
+        d1 = abx * px + aby * py + abz * pz
+        d2 = acx * px + acy * py + acz * pz
+        d3, d4, d5, d6 = d1 - ab_ab, d2 - ab_ac, d1 - ab_ac, d2 - ac_ac
+        # k: offset of the feature's pseudo-normal in `normals` (face 0, edges ab 3,
+        # bc 6, ca 9, vertices a 12, b 15, c 18, see _face_table); (u, v): closest point
+        # a + u * ab + v * ac; s: the feature's vertex used as origin (0 a, 1 b, 2 c).
+        if d1 <= 0.0 and d2 <= 0.0:
+            k, u, v, s = 12, 0.0, 0.0, 0
+        elif d3 >= 0.0 and d4 <= d3:
+            k, u, v, s = 15, 1.0, 0.0, 1
+        elif (vc := d1 * d4 - d3 * d2) <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+            k, u, v, s = 3, d1 / (d1 - d3), 0.0, 0
+        elif d6 >= 0.0 and d5 <= d6:
+            k, u, v, s = 18, 0.0, 1.0, 2
+        elif (vb := d5 * d2 - d1 * d6) <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+            k, u, v, s = 9, 0.0, d2 / (d2 - d6), 0
+        elif (va := d3 * d6 - d5 * d4) <= 0.0 and d4 - d3 >= 0.0 and d5 - d6 >= 0.0:
+            t = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+            k, u, v, s = 6, 1.0 - t, t, 1
+        else:
+            inv = 1.0 / (va + vb + vc)
+            k, u, v, s = 0, vb * inv, vc * inv, 0
+        qx = ax + u * abx + v * acx
+        qy = ay + u * aby + v * acy
+        qz = az + u * abz + v * acz
+        dist = math.sqrt((x - qx) ** 2 + (y - qy) ** 2 + (z - qz) ** 2)
+        # The pseudo-normal is orthogonal to its edge (or sits on its vertex), so any
+        # point of the feature works as origin: a, b or c.
+        if s == 1:
+            px, py, pz = px - abx, py - aby, pz - abz
+        elif s == 2:
+            px, py, pz = px - acx, py - acy, pz - acz
+        side = px * normals[k] + py * normals[k + 1] + pz * normals[k + 2]
+        return (qx, qy, qz), (dist if side >= 0.0 else -dist)
+
+
+def brute_force_nearest(
+    vertices_m: np.ndarray, faces: np.ndarray, point_m: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """Reference for tests: closest point over every triangle (trimesh's vectorised
+    Ericson) and sign from the generalized winding number (Van Oosterom and Strackee
+    solid angles; about 1 inside, 0 outside). No fcl, no pseudo-normals. Slow."""
+    tri = np.asarray(vertices_m, dtype=np.float64)[np.asarray(faces)]
+    p = np.asarray(point_m, dtype=np.float64).reshape(3)
+    closest = trimesh.triangles.closest_point(tri, np.broadcast_to(p, (len(tri), 3)))
+    d2 = np.einsum("ij,ij->i", closest - p, closest - p)
+    best = int(np.argmin(d2))
+    rel = tri - p
+    lengths = np.linalg.norm(rel, axis=2)
+    a, b, c = rel[:, 0], rel[:, 1], rel[:, 2]
+    la, lb, lc = lengths[:, 0], lengths[:, 1], lengths[:, 2]
+    det = np.einsum("ij,ij->i", a, np.cross(b, c))
+    denom = (
+        la * lb * lc
+        + np.einsum("ij,ij->i", a, b) * lc
+        + np.einsum("ij,ij->i", b, c) * la
+        + np.einsum("ij,ij->i", c, a) * lb
+    )
+    winding = float(np.sum(np.arctan2(det, denom)) / (2.0 * np.pi))
+    dist = float(math.sqrt(d2[best]))
+    return closest[best].copy(), (-dist if winding > 0.5 else dist)
+
+
+@dataclass(frozen=True)
+class ObstacleMotion:
+    """Constant-velocity translation plus constant yaw rate about +z."""
+
+    pos0_enu_m: Vec3
+    vel_enu_mps: Vec3 = (0.0, 0.0, 0.0)
+    yaw0_rad: float = 0.0
+    yaw_rate_radps: float = 0.0
+
+    def pose_at(self, t_s: float) -> tuple[Vec3, float]:
+        """(body origin in ENU m, yaw about +z in rad wrapped to [-pi, pi]) at t_s."""
+        (x, y, z), (vx, vy, vz) = self.pos0_enu_m, self.vel_enu_mps
+        yaw_rad = math.remainder(self.yaw0_rad + self.yaw_rate_radps * t_s, math.tau)
+        return (x + vx * t_s, y + vy * t_s, z + vz * t_s), yaw_rad
+
+
+@dataclass(frozen=True, eq=False)
+class Obstacle:
+    """A named closed mesh (body frame, m) moving with `motion`.
+
+    After construction `vertices_m` and `faces` hold the validated mesh (duplicate
+    vertices merged, winding made consistent and outward), read-only."""
+
+    name: str
+    vertices_m: np.ndarray
+    faces: np.ndarray
+    motion: ObstacleMotion
+    distance: MeshDistance = field(init=False, repr=False)
+    bounding_radius_m: float = field(init=False)
+    centroid_body_m: Vec3 = field(init=False)
+    centroid_radius_m: float = field(init=False)
+    """Radius of the sphere about the centroid that holds every vertex (APF)."""
+
+    def __post_init__(self) -> None:
+        mesh_distance = MeshDistance(self.vertices_m, self.faces)
+        radius_m = float(np.max(np.linalg.norm(mesh_distance.vertices_m, axis=1)))
+        object.__setattr__(self, "distance", mesh_distance)
+        object.__setattr__(self, "vertices_m", mesh_distance.vertices_m)
+        object.__setattr__(self, "faces", mesh_distance.faces)
+        object.__setattr__(self, "bounding_radius_m", radius_m)
+        object.__setattr__(self, "centroid_body_m", mesh_distance.centroid_body_m)
+        centred = mesh_distance.vertices_m - np.asarray(mesh_distance.centroid_body_m)
+        object.__setattr__(
+            self, "centroid_radius_m", float(np.max(np.linalg.norm(centred, axis=1)))
+        )
+
+    def pose_at(self, t_s: float) -> tuple[Vec3, float]:
+        return self.motion.pose_at(t_s)
+
+    def centroid_enu_at(self, t_s: float) -> Vec3:
+        """The mesh centroid in ENU at time t_s."""
+        (px, py, pz), yaw = self.motion.pose_at(t_s)
+        cx, cy, cz = self.centroid_body_m
+        c, s = math.cos(yaw), math.sin(yaw)
+        return (px + c * cx - s * cy, py + s * cx + c * cy, pz + cz)
+
+    def nearest_enu(
+        self, t_s: float, x: float, y: float, z: float, max_distance_m: float = math.inf
+    ) -> tuple[Vec3, float] | None:
+        """(nearest surface point in ENU m, signed distance in m) for the ENU point
+        (x, y, z) at time t_s, or None when the bounding sphere proves the surface is
+        farther than max_distance_m (no fcl call then). A result beyond max_distance_m
+        can still be returned when the sphere test cannot exclude it."""
+        (ox, oy, oz), yaw_rad = self.motion.pose_at(t_s)
+        dx, dy, dz = x - ox, y - oy, z - oz
+        reach_m = self.bounding_radius_m + max_distance_m
+        if dx * dx + dy * dy + dz * dz > reach_m * reach_m:
+            return None  # surface distance >= |p - origin| - bounding radius > max
+        c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+        (qx, qy, qz), signed_m = self.distance.nearest(c * dx + s * dy, c * dy - s * dx, dz)
+        return (ox + c * qx - s * qy, oy + s * qx + c * qy, oz + qz), signed_m
+
+    def vertices_enu_at(self, t_s: float) -> np.ndarray:
+        """Mesh vertices in ENU m at t_s, shape (V, 3)."""
+        (ox, oy, oz), yaw_rad = self.motion.pose_at(t_s)
+        c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        return self.vertices_m @ rot.T + np.array([ox, oy, oz])
+
+
+def obstacle_from_trimesh(
+    name: str,
+    mesh: trimesh.Trimesh,
+    motion: ObstacleMotion,
+    scale_xyz: Vec3 = (1.0, 1.0, 1.0),
+) -> Obstacle:
+    """Obstacle from a trimesh mesh, scaled per body axis (a negative factor mirrors)."""
+    scale = np.asarray(scale_xyz, dtype=np.float64)
+    if scale.shape != (3,) or not np.all(np.isfinite(scale)) or np.any(scale == 0.0):
+        raise ValueError(f"scale_xyz must be three finite non-zero factors, got {scale_xyz}")
+    vertices_m = np.asarray(mesh.vertices, dtype=np.float64) * scale
+    return Obstacle(name, vertices_m, np.asarray(mesh.faces), motion)
