@@ -29,7 +29,9 @@ Z4' = -k3 |e3|^2 - k4 |e4|^2. Omega_d' comes from a second first-order filter
 (command-filtered backstepping), which avoids differentiating Pi^-1 mu2.
 
 Anti-windup: integrals and estimates are box-bounded, and frozen on any step
-where thrust, tilt or a rotor saturated (conditional integration).
+where thrust, tilt or a rotor saturated (conditional integration). Far from
+the reference, e1 is saturated to v_max / k1 (so mu1 asks for at most v_max
+more than Pd'): a 30 m setpoint jump cruises and brakes instead of diving.
 """
 
 from __future__ import annotations
@@ -79,19 +81,25 @@ class PositionOutput(NamedTuple):
 
 def position_errors(
     pos_enu_m: Vec3, vel_enu_mps: Vec3, ref: Reference, st: PositionState, gains: PositionGains
-) -> tuple[Vec3, Vec3]:
-    """e1 and e2 of the position loop."""
+) -> tuple[Vec3, Vec3, bool]:
+    """e1 (saturated, see `PositionGains.approach_speed_max_mps`), e2, and whether
+    e1 was saturated. Within |e1| <= v_max / k1 this is the plain derivation."""
     k1, g1 = gains.k1_per_s, gains.gamma1_per_s2
-    e1 = (
-        pos_enu_m[0] - ref.pos_enu_m[0],
-        pos_enu_m[1] - ref.pos_enu_m[1],
-        pos_enu_m[2] - ref.pos_enu_m[2],
+    ex = pos_enu_m[0] - ref.pos_enu_m[0]
+    ey = pos_enu_m[1] - ref.pos_enu_m[1]
+    ez = pos_enu_m[2] - ref.pos_enu_m[2]
+    n = math.sqrt(ex * ex + ey * ey + ez * ez)
+    e_max = gains.approach_speed_max_mps / k1
+    clipped = n > e_max
+    if clipped:
+        ex, ey, ez = ex * e_max / n, ey * e_max / n, ez * e_max / n
+    zi = st.integral_m_s
+    e2 = (
+        vel_enu_mps[0] - (ref.vel_enu_mps[0] - k1 * ex - g1 * zi[0]),
+        vel_enu_mps[1] - (ref.vel_enu_mps[1] - k1 * ey - g1 * zi[1]),
+        vel_enu_mps[2] - (ref.vel_enu_mps[2] - k1 * ez - g1 * zi[2]),
     )
-    e2 = tuple(
-        vel_enu_mps[i] - (ref.vel_enu_mps[i] - k1 * e1[i] - g1 * st.integral_m_s[i])
-        for i in range(3)
-    )
-    return e1, e2  # type: ignore[return-value]
+    return (ex, ey, ez), e2, clipped
 
 
 def lyapunov_position(
@@ -149,23 +157,30 @@ def position_control(
     Integrals are frozen when the command saturates or `freeze_integrators`.
     """
     k1, k2, g1 = gains.k1_per_s, gains.k2_per_s, gains.gamma1_per_s2
-    e1, e2 = position_errors(pos_enu_m, vel_enu_mps, ref, st, gains)
+    e1, e2, clipped = position_errors(pos_enu_m, vel_enu_mps, ref, st, gains)
+    # mu1' = Pd'' - k1 e1' - gamma1 e1; a saturated e1 has (nearly) no rate of change
+    k1_rate = 0.0 if clipped else k1
     m = air.mass_kg
     f = []
     for i in range(3):
-        mu1_dot = ref.acc_enu_mps2[i] - k1 * (vel_enu_mps[i] - ref.vel_enu_mps[i]) - g1 * e1[i]
+        mu1_dot = ref.acc_enu_mps2[i] - k1_rate * (vel_enu_mps[i] - ref.vel_enu_mps[i]) - g1 * e1[i]
         a = -e1[i] - k2 * e2[i] + mu1_dot - st.dist_hat_mps2[i]
         f.append(m * a)
     f[2] += m * GRAVITY_MPS2
     cmd = thrust_vector_to_attitude((f[0], f[1], f[2]), ref.yaw_rad, air, gains)
-    if cmd.saturated or freeze_integrators:
+    if cmd.saturated or clipped or freeze_integrators:
         nxt = st
     else:
         lim_i = gains.integral_limit_m_s
         lam = gains.lambda1_per_s if gains.adaptive else 0.0
         lim_d = gains.dist_hat_limit_mps2
+        # integral separation: the integral only acts near the reference, so a
+        # climb or a long transient does not charge it (the estimate d_hat does
+        # the steady work and has no such slow mode)
+        near = e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2] <= gains.integral_zone_m**2
+        di = dt_s if near else 0.0
         nxt = PositionState(
-            tuple(_clip(st.integral_m_s[i] + e1[i] * dt_s, lim_i) for i in range(3)),  # type: ignore[arg-type]
+            tuple(_clip(st.integral_m_s[i] + e1[i] * di, lim_i) for i in range(3)),  # type: ignore[arg-type]
             tuple(_clip(st.dist_hat_mps2[i] + lam * e2[i] * dt_s, lim_d) for i in range(3)),  # type: ignore[arg-type]
         )
     return PositionOutput(cmd, nxt, e1, e2)

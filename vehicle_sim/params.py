@@ -72,10 +72,14 @@ class PositionGains:
     """Integral gain. Kept small: the adaptive estimate does the heavy lifting."""
     lambda1_per_s: float = 4.0
     """Adaptation rate of the translational disturbance estimate."""
+    integral_zone_m: float = 0.2
+    """The position-error integral only runs while |e1| is below this."""
     integral_limit_m_s: float = 2.0
     """Box bound on each component of the position-error integral (anti-windup)."""
     dist_hat_limit_mps2: float = 3.0
     """Box bound on each component of the disturbance estimate (projection)."""
+    approach_speed_max_mps: float = 4.0
+    """Bound on the virtual control's pull toward a far reference (|k1 e1|)."""
     tilt_max_rad: float = math.radians(35.0)
     thrust_min_fraction: float = 0.1
     """Lower thrust bound as a fraction of the maximum (keeps attitude authority)."""
@@ -90,7 +94,7 @@ class AttitudeGains:
     k3_per_s: float = 14.0
     k4_per_s: float = 22.0
     gamma2_per_s2: float = 2.0
-    lambda2_per_s: float = 4.0
+    lambda2_per_s: float = 40.0
     """Adaptation rate of the rotational disturbance estimate."""
     integral_limit_rad_s: float = 0.2
     dist_hat_limit_radps2: float = 5.0
