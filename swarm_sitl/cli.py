@@ -7,12 +7,24 @@ field and exits with status 2; no traceback.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
 from vehicle_sim.scenario import ScenarioError, builtin_scenarios
 
 EXIT_BAD_INPUT = 2
+
+
+def _duration(text: str) -> float:
+    """argparse type for --duration: a positive, finite number of seconds."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (value > 0.0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be a positive, finite number of seconds: {text}")
+    return value
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -89,7 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", help="built-in name (paper-static, paper-dynamic) or .toml path")
     r.add_argument("--method", choices=("proposed", "apf"), default="proposed")
     r.add_argument("--out", help="output folder (default runs/SCENARIO-METHOD)")
-    r.add_argument("--duration", type=float, help="override the scenario's duration [s]")
+    r.add_argument("--duration", type=_duration, help="override the scenario's duration [s]")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run)

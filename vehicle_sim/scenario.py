@@ -115,9 +115,10 @@ class ScenarioSpec(_Struct):
     topology: TopologySpec
     description: str = ""
     gains: GainsSpec = GainsSpec()
-    position_gains: dict[str, float] = {}
-    attitude_gains: dict[str, float] = {}
-    rates: dict[str, float | str] = {}
+    position_gains: dict[str, Any] = {}
+    attitude_gains: dict[str, Any] = {}
+    rates: dict[str, Any] = {}
+    """Overrides of the params dataclasses; `_override` checks each key and type."""
     disturbance: DisturbanceSpec = DisturbanceSpec()
     obstacles: list[ObstacleSpec] = []
     tracking_start_s: float = 15.0
@@ -201,6 +202,7 @@ def _build(spec: ScenarioSpec, path: Path) -> Scenario:
         raise ScenarioError(path, "vehicles", "at least one vehicle is needed")
     if not (spec.duration_s > 0.0 and math.isfinite(spec.duration_s)):
         raise ScenarioError(path, "duration_s", "must be a positive, finite number of seconds")
+    _finite(path, "tracking_start_s", spec.tracking_start_s)
     for i, v in enumerate(spec.vehicles):
         _finite(path, f"vehicles[{i}].initial_enu_m", *v.initial_enu_m, v.yaw_rad)
         if v.initial_enu_m[2] < 0.0:
@@ -375,7 +377,14 @@ def load_mesh_file(path: Path, field: str = "mesh") -> trimesh.Trimesh:
 def _obstacle(o: ObstacleSpec, i: int, path: Path) -> Obstacle:
     field = f"obstacles[{i}]"
     _finite(
-        path, field, *o.position_enu_m, *o.scale, *o.velocity_enu_mps, o.yaw_rad, o.yaw_rate_radps
+        path,
+        field,
+        *o.position_enu_m,
+        *o.scale,
+        *o.mesh_offset_m,
+        *o.velocity_enu_mps,
+        o.yaw_rad,
+        o.yaw_rate_radps,
     )
     if min(o.scale) <= 0.0:
         raise ScenarioError(path, f"{field}.scale", "every scale factor must be > 0")
