@@ -30,7 +30,7 @@ REST = AgentState((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
 
 @pytest.mark.parametrize("profile", PROFILES)
-def test_repulsion_zero_beyond_R_continuous_at_R_bounded_and_finite(profile):
+def test_repulsion_zero_beyond_big_r_continuous_bounded_and_finite(profile):
     assert repulsion_magnitude(ZONE.avoidance_m, ZONE, profile) == 0.0
     assert repulsion_magnitude(ZONE.avoidance_m + 1e-3, ZONE, profile) == 0.0
     assert repulsion_magnitude(50.0, ZONE, profile) == 0.0
@@ -49,7 +49,7 @@ def test_repulsion_zero_beyond_R_continuous_at_R_bounded_and_finite(profile):
     assert repulsion_magnitude(float("nan"), ZONE, profile) == 0.0
 
 
-def test_potential_gradient_profile_is_the_derivative_of_U():
+def test_potential_gradient_profile_is_the_derivative_of_u():
     r, big = ZONE.prohibited_m, ZONE.avoidance_m
 
     def u(x: float) -> float:
