@@ -58,7 +58,7 @@ def write_outputs(
 ) -> None:
     """The files of one run: metrics.json, trajectory.npz, PNG plots, report.md."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(out_dir / "trajectory.npz", **traj)
+    np.savez_compressed(out_dir / "trajectory.npz", **traj)  # type: ignore[arg-type]
     (out_dir / "metrics.json").write_text(json.dumps(_json_ready(metrics), indent=2) + "\n")
     pngs = write_plots(traj, out_dir, title=f"{scn.name} ({method})") if plots else []
     paper = scn.paper_results.get(method, {})

@@ -20,6 +20,7 @@ a vehicle on the ground whose thrust cannot lift it stays put, level, at rest.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 from vehicle_sim.params import GRAVITY_MPS2, AirframeParams
@@ -147,24 +148,9 @@ class _Consts(NamedTuple):
     dwz: float
 
 
-def _derivative(
-    vx: float,
-    vy: float,
-    vz: float,
-    qw: float,
-    qx: float,
-    qy: float,
-    qz: float,
-    p: float,
-    q: float,
-    r: float,
-    w1: float,
-    w2: float,
-    w3: float,
-    w4: float,
-    k: _Consts,
-) -> tuple[float, ...]:
-    """Time derivative of (v, q, Omega, rotors); p' = v is applied by the caller."""
+def _derivative(y: Sequence[float], k: _Consts) -> tuple[float, ...]:
+    """Time derivative of y = (v, q, Omega, rotors); p' = v is applied by the caller."""
+    _, _, _, qw, qx, qy, qz, p, q, r, w1, w2, w3, w4 = y
     s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
     u_m = k.kb_m * (s1 + s2 + s3 + s4)
     om_r = w1 - w2 + w3 - w4
@@ -219,13 +205,13 @@ def step(
     v0 = st.vel_enu_mps
     y = (*v0, *st.q_wxyz, *st.omega_body_radps, *st.rotor_radps)
     h2 = 0.5 * dt_s
-    d1 = _derivative(*y, k)
+    d1 = _derivative(y, k)
     y1 = [a + h2 * b for a, b in zip(y, d1, strict=True)]
-    d2 = _derivative(*y1, k)
+    d2 = _derivative(y1, k)
     y2 = [a + h2 * b for a, b in zip(y, d2, strict=True)]
-    d3 = _derivative(*y2, k)
+    d3 = _derivative(y2, k)
     y3 = [a + dt_s * b for a, b in zip(y, d3, strict=True)]
-    d4 = _derivative(*y3, k)
+    d4 = _derivative(y3, k)
     h6 = dt_s / 6.0
     yn = [
         a + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)

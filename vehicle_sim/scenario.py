@@ -46,7 +46,7 @@ class ScenarioError(Exception):
         super().__init__(f"{path}: {where}{message}")
 
 
-class _Struct(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+class _Struct(msgspec.Struct, forbid_unknown_fields=True):
     pass
 
 
@@ -114,12 +114,12 @@ class ScenarioSpec(_Struct):
     formation: list[PhaseSpec]
     topology: TopologySpec
     description: str = ""
-    gains: GainsSpec = GainsSpec()
+    gains: GainsSpec = msgspec.field(default_factory=GainsSpec)
     position_gains: dict[str, Any] = {}
     attitude_gains: dict[str, Any] = {}
     rates: dict[str, Any] = {}
     """Overrides of the params dataclasses; `_override` checks each key and type."""
-    disturbance: DisturbanceSpec = DisturbanceSpec()
+    disturbance: DisturbanceSpec = msgspec.field(default_factory=DisturbanceSpec)
     obstacles: list[ObstacleSpec] = []
     tracking_start_s: float = 15.0
     """Tracking error counts from first assembly, or from here if that is later."""
