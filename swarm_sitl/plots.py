@@ -433,6 +433,9 @@ def _formation_snapshot_times_s(run: _Run) -> list[float]:
 # --------------------------------------------------------------------------- plots
 
 
+TOP_VIEW_MARGIN_M = 3.0
+
+
 def _plot_top_view(run: _Run, path: Path, title: str) -> Path:
     fig = _new_figure(TOP_VIEW_WIDTH_IN, 6.0)
     ax = fig.add_subplot()
@@ -572,13 +575,17 @@ def _plot_top_view(run: _Run, path: Path, title: str) -> Path:
 
     # True scale, with the figure height fitted to the data so a long straight run does
     # not leave most of the image empty. Width left for the axes once the outside legend
-    # and labels are placed is about TOP_VIEW_AXES_WIDTH_IN.
-    ax.autoscale_view()
+    # and labels are placed is about TOP_VIEW_AXES_WIDTH_IN. The view frames the
+    # vehicles and the leader (plus a margin); far-off obstacle tracks are clipped.
+    xy = np.concatenate([run.pos_enu_m[:, :, :2].reshape(-1, 2), run.leader_pos_enu_m[:, :2]])
+    lo_xy, hi_xy = xy.min(axis=0) - TOP_VIEW_MARGIN_M, xy.max(axis=0) + TOP_VIEW_MARGIN_M
+    ax.set_xlim(float(lo_xy[0]), float(hi_xy[0]))
+    ax.set_ylim(float(lo_xy[1]), float(hi_xy[1]))
     x0, x1 = ax.get_xlim()
     y0, y1 = ax.get_ylim()
     height_in = TOP_VIEW_AXES_WIDTH_IN * (y1 - y0) / max(x1 - x0, 1e-9) + 1.1
     fig.set_size_inches(TOP_VIEW_WIDTH_IN, min(max(height_in, 4.5), 10.0))
-    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x east (m)")
     ax.set_ylabel("y north (m)")
     ax.grid(True, alpha=0.3)

@@ -234,3 +234,14 @@ def test_formation_schedule_switches_at_its_start_times():
     assert sched.switch_times_s() == [50.0]
     with pytest.raises(ValueError):
         FormationSchedule((FormationPhase(10.0, a), FormationPhase(5.0, b)))
+
+
+def test_leader_acceleration_feedforward_is_optional_and_weighted():
+    leader = LeaderState((0.0, 0.0, 2.0), (0.0, 0.0, 0.0), (0.0, -0.1, 0.0))
+    me = AgentState((0.0, 0.0, 2.0), (0.0, 0.0, 0.0))
+    off = formation_accel(me, (0, 0, 0), leader, 2.0, [], [], [], FormationGains())
+    on = formation_accel(
+        me, (0, 0, 0), leader, 2.0, [], [], [], FormationGains(leader_feedforward=True)
+    )
+    assert off.accel_enu_mps2 == (0.0, 0.0, 0.0)
+    assert on.accel_enu_mps2 == pytest.approx((0.0, -0.2, 0.0))  # a_i0 * a0
