@@ -81,10 +81,19 @@ def control_tick(
     t_s: float,
     params: VehicleParams,
     disturbance: Disturbance = NO_DISTURBANCE,
+    idle: bool = False,
 ) -> VehicleState:
-    """Advance one control period starting at time t_s."""
+    """Advance one control period starting at time t_s.
+
+    `idle`: rotors stopped (disarmed, or armed on the ground), controllers reset.
+    """
     air, rates = params.airframe, params.rates
     body = vs.body
+    if idle:
+        integrate = _INTEGRATORS[rates.integrator]
+        for _ in range(rates.substeps):
+            body = integrate(body, (0.0, 0.0, 0.0, 0.0), rates.physics_dt_s, air)
+        return initial_vehicle_state(body, params)
     out = position_control(
         body.pos_enu_m,
         body.vel_enu_mps,
