@@ -14,6 +14,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from vehicle_sim import autopilot
+from vehicle_sim.autopilot import AutopilotParams, AutopilotState, Mode
 from vehicle_sim.control import Reference
 from vehicle_sim.formation import (
     AgentState,
@@ -109,3 +111,52 @@ def onboard_tick(
         out.accel_enu_mps2, out.avoiding, out.prohibited_vehicle, out.prohibited_obstacle
     )
     return OnboardState(vehicle, agent), info
+
+
+class FormationInputs(NamedTuple):
+    """What a vehicle knows of the formation at one tick (from the links)."""
+
+    offset_enu_m: Vec3
+    leader: LeaderState | None
+    leader_weight: float
+    neighbours: Sequence[tuple[float, AgentState, Vec3]]
+    others_pos_enu_m: Sequence[Vec3]
+
+
+def vehicle_tick(
+    st: OnboardState,
+    ap: AutopilotState,
+    t_s: float,
+    inputs: FormationInputs | None,
+    obstacles: Sequence[Obstacle],
+    cfg: OnboardConfig,
+    ap_params: AutopilotParams,
+) -> tuple[OnboardState, AutopilotState, TickInfo]:
+    """One control period of one vehicle with its autopilot: the single code path
+    of the in-process runner and the vehicle process.
+
+    In formation mode the formation law drives the reference agent; in every
+    other mode the autopilot's carrot drives the tracker and the agent is kept
+    on the vehicle, so formation flight starts from where the vehicle is.
+    """
+    body = st.vehicle.body
+    ap = autopilot.update(ap, body, t_s, cfg.vehicle.rates.control_dt_s, ap_params)
+    if ap.mode == Mode.FORMATION and inputs is not None:
+        nxt, info = onboard_tick(
+            st,
+            t_s,
+            inputs.offset_enu_m,
+            inputs.leader,
+            inputs.leader_weight,
+            inputs.neighbours,
+            inputs.others_pos_enu_m,
+            obstacles,
+            cfg,
+        )
+        return nxt, ap, info
+    ref = autopilot.reference(ap, body, ap_params)
+    vehicle = control_tick(
+        st.vehicle, ref, t_s, cfg.vehicle, cfg.disturbance, idle=autopilot.motors_idle(ap, body)
+    )
+    agent = AgentState(vehicle.body.pos_enu_m, vehicle.body.vel_enu_mps)
+    return OnboardState(vehicle, agent), ap, TickInfo((0.0, 0.0, 0.0), False, False, False)

@@ -17,10 +17,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vehicle_sim.autopilot import AutopilotParams, AutopilotState, Mode, initial_autopilot
 from vehicle_sim.dynamics import landed_state
 from vehicle_sim.formation import AgentState, LeaderState
 from vehicle_sim.leader import slots_at
-from vehicle_sim.onboard import OnboardConfig, OnboardState, TickInfo, onboard_tick
+from vehicle_sim.onboard import (
+    FormationInputs,
+    OnboardConfig,
+    OnboardState,
+    TickInfo,
+    vehicle_tick,
+)
 from vehicle_sim.rotation import Vec3
 from vehicle_sim.scenario import Scenario
 from vehicle_sim.vehicle import initial_vehicle_state
@@ -56,11 +63,20 @@ class SwarmSim:
     tick: int = 0
     states: list[OnboardState] = field(default_factory=list)
     infos: list[TickInfo] = field(default_factory=list)
+    autopilots: list[AutopilotState] = field(default_factory=list)
+    ap_params: AutopilotParams = field(default_factory=AutopilotParams)
 
     def __post_init__(self) -> None:
         self.cfg = onboard_config(self.scenario, self.method)
         if not self.states:
             self.states = initial_onboard_states(self.scenario)
+        if not self.autopilots:
+            # the paper's run: armed and in formation from t = 0 (the formation
+            # law itself takes the vehicles off, their slots are at 2 m)
+            self.autopilots = [
+                initial_autopilot(s.vehicle.body)._replace(armed=True, mode=Mode.FORMATION)
+                for s in self.states
+            ]
         topo = self.scenario.topology
         self._neigh = [topo.in_neighbours(i) for i in range(topo.size)]
 
@@ -78,24 +94,22 @@ class SwarmSim:
         offsets = scn.schedule.offsets_at(t)
         agents = [s.agent for s in self.states]
         positions = [a.pos_enu_m for a in agents]
-        new_states, infos = [], []
+        new_states, new_aps, infos = [], [], []
         for i, st in enumerate(self.states):
-            neighbours = [(w, agents[j], offsets[j]) for j, w in self._neigh[i]]
-            others = positions[:i] + positions[i + 1 :]
-            nxt, info = onboard_tick(
-                st,
-                t,
+            inputs = FormationInputs(
                 offsets[i],
                 leader,
                 scn.topology.leader_weights[i],
-                neighbours,
-                others,
-                scn.obstacles,
-                self.cfg,
+                [(w, agents[j], offsets[j]) for j, w in self._neigh[i]],
+                positions[:i] + positions[i + 1 :],
+            )
+            nxt, ap, info = vehicle_tick(
+                st, self.autopilots[i], t, inputs, scn.obstacles, self.cfg, self.ap_params
             )
             new_states.append(nxt)
+            new_aps.append(ap)
             infos.append(info)
-        self.states, self.infos = new_states, infos
+        self.states, self.autopilots, self.infos = new_states, new_aps, infos
         self.tick += 1
 
 
