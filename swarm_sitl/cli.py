@@ -78,6 +78,73 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return EXIT_BAD_INPUT
 
 
+def _triple(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    try:
+        vals = tuple(float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected three numbers x,y,z, got {text!r}") from None
+    if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
+        raise argparse.ArgumentTypeError(f"expected three finite numbers x,y,z, got {text!r}")
+    return vals  # type: ignore[return-value]
+
+
+def _cmd_vehicle(args: argparse.Namespace) -> int:
+    from protocol.frames import Home
+    from protocol.ports import PortPlan
+    from vehicle_sim.process import run_vehicle_cli
+
+    home = Home(*args.home) if args.home else Home()
+    return run_vehicle_cli(
+        args.id, PortPlan(args.port_offset), args.fleet, args.clock, args.speed, home, args.start
+    )
+
+
+def _cmd_gcs(args: argparse.Namespace) -> int:
+    import time
+
+    from gcs.station import GroundStation, StationError
+    from protocol.ports import PortPlan
+    from vehicle_sim.scenario import load_scenario
+
+    if args.clock != "lockstep":
+        print("swarm-sitl gcs: only --clock lockstep is implemented so far", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    scn = load_scenario(args.scenario)
+    out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-gcs"
+    fleet = args.fleet or f"fleet{args.port_offset}"
+    gs = GroundStation(scn, args.method, PortPlan(args.port_offset), fleet, out)
+    t0 = time.perf_counter()
+    try:
+        gs.run_lockstep(progress=lambda t: print(f"gcs: t = {t:5.1f} s", flush=True))
+        m = gs.write_results(time.perf_counter() - t0)
+    except StationError as exc:
+        print(f"swarm-sitl gcs: error: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        gs.close()
+    print(
+        f"gcs: results in {out} (max tracking error {m['max_tracking_error_m']:.3f} m, "
+        f"min separation {m['min_separation_m']:.3f} m, wall {m['wall_time_s']:.1f} s)",
+        flush=True,
+    )
+    return 0
+
+
+def _cmd_launch(args: argparse.Namespace) -> int:
+    from swarm_sitl.launch import launch
+
+    out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-launch"
+    return launch(
+        args.scenario,
+        method=args.method,
+        clock=args.clock,
+        speed=args.speed,
+        out=out,
+        port_offset=args.port_offset,
+    )
+
+
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     from vehicle_sim.scenario import load_scenario
 
@@ -116,6 +183,37 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("what", choices=("core",))
     b.add_argument("--quick", action="store_true", help="shorter runs (for CI smoke)")
     b.set_defaults(func=_cmd_bench)
+
+    v = sub.add_parser("vehicle", help="one simulated quadrotor speaking MAVLink 2 over UDP")
+    v.add_argument("--id", type=int, required=True, help="vehicle id = MAVLink system id (1..9)")
+    v.add_argument(
+        "--start", type=_triple, default=(0.0, 0.0, 0.0), help="start position x,y,z ENU m"
+    )
+    v.add_argument("--home", type=_triple, help="geodetic origin lat,lon,alt (deg, deg, m)")
+    v.add_argument("--port-offset", type=int, default=0, help="shift every port (protocol.ports)")
+    v.add_argument("--fleet", help="zenoh fleet name; without it the vehicle flies alone")
+    v.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime")
+    v.add_argument("--speed", type=_duration, default=1.0, help="real-time factor (realtime clock)")
+    v.set_defaults(func=_cmd_vehicle)
+
+    g = sub.add_parser("gcs", help="the ground station for a multi-process run")
+    g.add_argument("scenario")
+    g.add_argument("--method", choices=("proposed", "apf"), default="proposed")
+    g.add_argument("--out", help="output folder (default runs/SCENARIO-gcs)")
+    g.add_argument("--port-offset", type=int, default=0)
+    g.add_argument("--fleet")
+    g.add_argument("--clock", choices=("realtime", "lockstep"), default="lockstep")
+    g.add_argument("--speed", type=_duration, default=1.0)
+    g.set_defaults(func=_cmd_gcs)
+
+    la = sub.add_parser("launch", help="ground station + one process per vehicle")
+    la.add_argument("scenario")
+    la.add_argument("--method", choices=("proposed", "apf"), default="proposed")
+    la.add_argument("--clock", choices=("realtime", "lockstep"), default="lockstep")
+    la.add_argument("--speed", type=_duration, default=1.0)
+    la.add_argument("--out", help="output folder (default runs/SCENARIO-launch)")
+    la.add_argument("--port-offset", type=int, default=0)
+    la.set_defaults(func=_cmd_launch)
 
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=_cmd_scenarios)

@@ -174,11 +174,19 @@ def load_scenario(name_or_path: str) -> Scenario:
     """Parse, validate and build a scenario; raises ScenarioError naming file and field."""
     path = resolve_scenario_path(name_or_path)
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ScenarioError(path, "", "file not found") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(path, "", f"cannot read: {exc}") from None
+    return load_scenario_text(text, path)
+
+
+def load_scenario_text(text: str, path: Path, with_obstacles: bool = True) -> Scenario:
+    """The same from TOML text. Without obstacles no mesh file is read: a vehicle
+    process gets the scenario text and the meshes over zenoh."""
+    try:
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(path, "", f"not valid TOML: {exc}") from None
     try:
@@ -187,7 +195,7 @@ def load_scenario(name_or_path: str) -> Scenario:
         msg, _, where = str(exc).partition(" - at `$")
         field = where.rstrip("`").lstrip(".") if where else ""
         raise ScenarioError(path, field, msg) from None
-    return _build(spec, path)
+    return _build(spec, path, with_obstacles)
 
 
 def _finite(path: Path, field: str, *values: float) -> None:
@@ -196,7 +204,7 @@ def _finite(path: Path, field: str, *values: float) -> None:
             raise ScenarioError(path, field, "must be a finite number")
 
 
-def _build(spec: ScenarioSpec, path: Path) -> Scenario:
+def _build(spec: ScenarioSpec, path: Path, with_obstacles: bool = True) -> Scenario:
     n = len(spec.vehicles)
     if n == 0:
         raise ScenarioError(path, "vehicles", "at least one vehicle is needed")
@@ -265,7 +273,9 @@ def _build(spec: ScenarioSpec, path: Path) -> Scenario:
     d = spec.disturbance
     _finite(path, "disturbance", *d.acc_amplitude_mps2, *d.ang_amplitude_radps2, d.omega_radps)
     disturbance = Disturbance(d.acc_amplitude_mps2, d.ang_amplitude_radps2, d.omega_radps)
-    obstacles = tuple(_obstacle(o, i, path) for i, o in enumerate(spec.obstacles))
+    obstacles = (
+        tuple(_obstacle(o, i, path) for i, o in enumerate(spec.obstacles)) if with_obstacles else ()
+    )
     names = [o.name for o in obstacles]
     if len(set(names)) != len(names):
         raise ScenarioError(path, "obstacles", "obstacle names must be unique")

@@ -1,0 +1,139 @@
+"""The ground station's MAVLink side: one UDP port that every vehicle's
+ground-station link sends to (as QGroundControl's 14550), demultiplexed by
+system id; heartbeat monitoring; commands with the retry protocol; one .tlog
+per vehicle. Malformed datagrams are counted and dropped.
+"""
+
+from __future__ import annotations
+
+import socket
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gcs.commands import CommandTracker, PendingCommand
+from gcs.tlog import TlogWriter
+from protocol.mavlink import AUTOPILOT_COMPID, GCS_SYSID, mavlink2
+
+m = mavlink2
+HEARTBEAT_TIMEOUT_S = 3.0
+
+
+@dataclass
+class VehicleLinkState:
+    sysid: int
+    address: tuple[str, int]
+    last_heartbeat_s: float = -1e9
+    armed: bool = False
+    custom_mode: int = 0
+    messages: int = 0
+
+    def alive(self, now_s: float) -> bool:
+        return now_s - self.last_heartbeat_s < HEARTBEAT_TIMEOUT_S
+
+
+@dataclass
+class MavHub:
+    bind: tuple[str, int]
+    tlog_dir: Path | None = None
+    clock: Callable[[], float] = time.monotonic
+    on_message: Callable[[int, Any], None] | None = None
+    vehicles: dict[int, VehicleLinkState] = field(default_factory=dict)
+    bad_datagrams: int = 0
+
+    def __post_init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(self.bind)
+        self.sock.setblocking(False)
+        self.mav = m.MAVLink(None, srcSystem=GCS_SYSID, srcComponent=m.MAV_COMP_ID_MISSIONPLANNER)
+        self.mav.robust_parsing = True
+        self._parsers: dict[tuple[str, int], Any] = {}
+        self.tracker = CommandTracker()
+        self.tlogs: dict[int, TlogWriter] = {}
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def _parser(self, addr: tuple[str, int]) -> Any:
+        p = self._parsers.get(addr)
+        if p is None:
+            p = m.MAVLink(None)
+            p.robust_parsing = True
+            self._parsers[addr] = p
+        return p
+
+    def poll(self) -> int:
+        """Read every waiting datagram; returns the number of messages taken in."""
+        now = self.clock()
+        count = 0
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                break
+            try:
+                msgs = self._parser(addr).parse_buffer(data) or []
+            except Exception:
+                self.bad_datagrams += 1
+                continue
+            for msg in msgs:
+                if msg.get_type() == "BAD_DATA":
+                    self.bad_datagrams += 1
+                    continue
+                sysid = msg.get_srcSystem()
+                if msg.get_srcComponent() != AUTOPILOT_COMPID or not 1 <= sysid <= 244:
+                    continue
+                v = self.vehicles.get(sysid)
+                if v is None:
+                    v = self.vehicles[sysid] = VehicleLinkState(sysid, addr)
+                v.address, v.messages = addr, v.messages + 1
+                self._log(sysid, msg, now)
+                kind = msg.get_type()
+                if kind == "HEARTBEAT":
+                    v.last_heartbeat_s = now
+                    v.armed = bool(msg.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED)
+                    v.custom_mode = msg.custom_mode
+                elif kind == "COMMAND_ACK" and msg.target_system in (0, GCS_SYSID):
+                    self.tracker.ack(now, sysid, msg.command, msg.result)
+                if self.on_message is not None:
+                    self.on_message(sysid, msg)
+                count += 1
+        for cmd in self.tracker.due(now):
+            self._send_command(cmd)
+        return count
+
+    def _log(self, sysid: int, msg: Any, now_s: float) -> None:
+        if self.tlog_dir is None:
+            return
+        w = self.tlogs.get(sysid)
+        if w is None:
+            w = self.tlogs[sysid] = TlogWriter(self.tlog_dir / f"vehicle-{sysid}.tlog")
+        w.write(int(time.time() * 1e6), bytes(msg.get_msgbuf()), now_s)
+
+    def _send_command(self, cmd: PendingCommand) -> None:
+        v = self.vehicles.get(cmd.target_sysid)
+        if v is None:
+            return
+        msg = m.MAVLink_command_long_message(
+            cmd.target_sysid, AUTOPILOT_COMPID, cmd.command, cmd.confirmation, *cmd.params
+        )
+        self.sock.sendto(msg.pack(self.mav), v.address)
+
+    def command(self, sysid: int, command: int, *params: float) -> PendingCommand:
+        cmd = self.tracker.submit(self.clock(), sysid, command, params)
+        self._send_command(cmd)
+        return cmd
+
+    def send(self, sysid: int, msg: Any) -> None:
+        v = self.vehicles.get(sysid)
+        if v is not None:
+            self.sock.sendto(msg.pack(self.mav), v.address)
+
+    def close(self) -> None:
+        for w in self.tlogs.values():
+            w.close()
+        self.sock.close()

@@ -1,0 +1,122 @@
+"""Trajectories rebuilt from the telemetry the ground station received over MAVLink.
+
+Every vehicle stamps its messages with simulated time (`time_boot_ms`), so the
+samples line up across vehicles whatever order the datagrams arrive in. The
+arrays have the layout of `trajectory.npz` from the in-process runner, so the
+same metrics, plots and report apply (swarm_sitl.metrics, plots, report).
+
+Per sample and vehicle: LOCAL_POSITION_NED (position and velocity, about the
+fleet origin), ATTITUDE_QUATERNION, and two NAMED_VALUE / DEBUG_VECT messages
+the vehicles send for the formation: `FORM_AVD` (bit 0 avoiding, bit 1 within
+r_u of a vehicle, bit 2 within r_o of an obstacle, merged since the previous
+sample) and `DHAT` (the translational disturbance estimate, m/s^2, ENU).
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from protocol import frames
+from vehicle_sim.leader import slots_at
+from vehicle_sim.scenario import Scenario
+
+AVOID_NAME = "FORM_AVD"
+DHAT_NAME = "DHAT"
+
+
+@dataclass
+class TelemetryRecorder:
+    n_vehicles: int
+    pos: dict[int, dict[int, tuple[float, ...]]] = field(default_factory=lambda: defaultdict(dict))
+    vel: dict[int, dict[int, tuple[float, ...]]] = field(default_factory=lambda: defaultdict(dict))
+    quat: dict[int, dict[int, tuple[float, ...]]] = field(default_factory=lambda: defaultdict(dict))
+    avoid: dict[int, dict[int, int]] = field(default_factory=lambda: defaultdict(dict))
+    dhat: dict[int, dict[int, tuple[float, ...]]] = field(default_factory=lambda: defaultdict(dict))
+    counts: dict[str, int] = field(default_factory=lambda: defaultdict(int))
+
+    def add(self, vid: int, msg: Any) -> None:
+        kind = msg.get_type()
+        self.counts[kind] += 1
+        if kind == "LOCAL_POSITION_NED":
+            ms = int(msg.time_boot_ms)
+            self.pos[vid][ms] = frames.ned_to_enu((msg.x, msg.y, msg.z))
+            self.vel[vid][ms] = frames.ned_to_enu((msg.vx, msg.vy, msg.vz))
+        elif kind == "ATTITUDE_QUATERNION":
+            self.quat[vid][int(msg.time_boot_ms)] = frames.q_ned_frd_to_enu_flu(
+                (msg.q1, msg.q2, msg.q3, msg.q4)
+            )
+        elif kind == "NAMED_VALUE_INT" and _name(msg.name) == AVOID_NAME:
+            self.avoid[vid][int(msg.time_boot_ms)] = int(msg.value)
+        elif kind == "DEBUG_VECT" and _name(msg.name) == DHAT_NAME:
+            self.dhat[vid][int(msg.time_usec // 1000)] = (msg.x, msg.y, msg.z)
+
+    def sample_times_ms(self, until_ms: int | None = None) -> list[int]:
+        """Times at which every vehicle reported its position (up to until_ms)."""
+        sets = [set(self.pos[v]) for v in range(1, self.n_vehicles + 1)]
+        times = sorted(set.intersection(*sets)) if sets and all(sets) else []
+        return [t for t in times if until_ms is None or t <= until_ms]
+
+    def arrays(self, scn: Scenario, until_ms: int | None = None) -> dict[str, np.ndarray]:
+        times = self.sample_times_ms(until_ms)
+        n = self.n_vehicles
+        t = np.asarray(times, dtype=float) / 1000.0
+        pos = np.array([[self.pos[v][ms] for v in range(1, n + 1)] for ms in times], dtype=float)
+        vel = np.array([[self.vel[v][ms] for v in range(1, n + 1)] for ms in times], dtype=float)
+        nan4 = (np.nan,) * 4
+        quat = np.array(
+            [[self.quat[v].get(ms, nan4) for v in range(1, n + 1)] for ms in times], dtype=float
+        )
+        flags = np.array(
+            [[self.avoid[v].get(ms, 0) for v in range(1, n + 1)] for ms in times], dtype=np.int64
+        )
+        nan3 = (np.nan,) * 3
+        dhat = np.array(
+            [[self.dhat[v].get(ms, nan3) for v in range(1, n + 1)] for ms in times], dtype=float
+        )
+        leaders = [scn.leader.at(x) for x in t]
+        slots = [slots_at(ls, scn.schedule.offsets_at(x)) for ls, x in zip(leaders, t, strict=True)]
+        poses = [[ob.pose_at(x) for ob in scn.obstacles] for x in t]
+        m = len(scn.obstacles)
+        out: dict[str, np.ndarray] = {
+            "t": t,
+            "pos_enu_m": pos.reshape(len(t), n, 3),
+            "vel_enu_mps": vel.reshape(len(t), n, 3),
+            "q_wxyz": quat.reshape(len(t), n, 4),
+            "slot_enu_m": np.asarray(slots, dtype=float).reshape(len(t), n, 3),
+            "leader_pos_enu_m": np.asarray([ls.pos_enu_m for ls in leaders], dtype=float).reshape(
+                -1, 3
+            ),
+            "leader_vel_enu_mps": np.asarray(
+                [ls.vel_enu_mps for ls in leaders], dtype=float
+            ).reshape(-1, 3),
+            "avoiding": (flags & 1).astype(bool).reshape(len(t), n),
+            "prohibited_vehicle": (flags & 2).astype(bool).reshape(len(t), n),
+            "prohibited_obstacle": (flags & 4).astype(bool).reshape(len(t), n),
+            "dist_true_mps2": np.asarray(
+                [[scn.disturbance.at(x)[0]] * n for x in t], dtype=float
+            ).reshape(len(t), n, 3),
+            "dist_hat_mps2": dhat.reshape(len(t), n, 3),
+            "obstacle_pos_enu_m": np.asarray(
+                [[p for p, _ in row] for row in poses], dtype=float
+            ).reshape(-1, m, 3),
+            "obstacle_yaw_rad": np.asarray(
+                [[y for _, y in row] for row in poses], dtype=float
+            ).reshape(-1, m),
+            "obstacle_names": np.asarray([o.name for o in scn.obstacles], dtype=str),
+            "vehicle_ids": np.arange(1, n + 1),
+            "formation_switch_times_s": np.asarray(scn.schedule.switch_times_s(), dtype=float),
+        }
+        for k, ob in enumerate(scn.obstacles):
+            out[f"obstacle_{k}_vertices_m"] = np.asarray(ob.vertices_m, dtype=float)
+            out[f"obstacle_{k}_faces"] = np.asarray(ob.faces, dtype=np.int64)
+        return out
+
+
+def _name(raw: Any) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return str(raw).rstrip("\x00")

@@ -1,0 +1,294 @@
+"""`swarm-sitl gcs SCENARIO`: the ground station process.
+
+It runs the zenoh router inside the process (no daemon to install) and
+publishes what the vehicles need: the scenario (formation schedule, topology,
+gains), the obstacles (mesh data and motion law), and the clock and virtual
+leader. Over MAVLink it arms the vehicles, starts formation flight (PX4
+"Mission" mode), lands them at the end, keeps one .tlog per vehicle, and
+rebuilds the trajectory from the telemetry it received, so metrics.json,
+trajectory.npz, plots and report.md come from MAVLink, not from the vehicles'
+memory.
+
+Lockstep: tick k is published only when every vehicle has reported tick k-1,
+and mission commands are sent and acknowledged between ticks, so a run is
+deterministic and as fast as the processes can go.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import select
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zenoh
+
+from gcs.commands import PendingCommand
+from gcs.mav_hub import MavHub
+from gcs.recorder import TelemetryRecorder
+from protocol import keys, payloads
+from protocol.mavlink import mavlink2
+from protocol.ports import PortPlan
+from protocol.session import open_session, router_config
+from vehicle_sim.scenario import Scenario
+
+m = mavlink2
+MISSION_MODE = (4, 4)  # PX4 AUTO.MISSION: formation flight
+LANDING_TIMEOUT_S = 30.0
+
+
+class StationError(RuntimeError):
+    """The run cannot go on (a vehicle missing, a command refused)."""
+
+
+@dataclass
+class GroundStation:
+    scenario: Scenario
+    method: str
+    plan: PortPlan
+    fleet: str
+    out_dir: Path | None
+    clock: Callable[[], float] = time.monotonic
+    log: Callable[[str], None] = print
+    states: dict[int, dict[int, payloads.VehicleState]] = field(default_factory=dict)
+    done: dict[int, int] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = self.scenario.n_vehicles
+        self.plan.check(n)
+        self.session: zenoh.Session = open_session(router_config([self.plan.zenoh_endpoint]))
+        self.recorder = TelemetryRecorder(n)
+        tlog_dir = self.out_dir / "tlogs" if self.out_dir is not None else None
+        self.hub = MavHub(("127.0.0.1", self.plan.gcs_port), tlog_dir, self.clock, self._on_mavlink)
+        f = self.fleet
+        block = zenoh.CongestionControl.BLOCK  # never drop these
+        self.pubs = {
+            "config": self.session.declare_publisher(
+                keys.scenario_config(f), congestion_control=block
+            ),
+            "poses": self.session.declare_publisher(
+                keys.obstacle_poses(f), congestion_control=block
+            ),
+            "tick": self.session.declare_publisher(keys.clock_tick(f), congestion_control=block),
+            "leader": self.session.declare_publisher(keys.leader_state(f)),
+            "proximity": self.session.declare_publisher(keys.proximity(f)),
+        }
+        self.mesh_pubs = {
+            ob.name: self.session.declare_publisher(
+                keys.obstacle_mesh(f, ob.name), congestion_control=block
+            )
+            for ob in self.scenario.obstacles
+        }
+        self.state_sub = self.session.declare_subscriber(keys.vehicle_state_any(f))
+        self.done_sub = self.session.declare_subscriber(keys.tick_done_any(f))
+        self.rejected = 0
+
+    # --- inputs ---------------------------------------------------------------
+    def _on_mavlink(self, sysid: int, msg: Any) -> None:
+        if 1 <= sysid <= self.scenario.n_vehicles:
+            self.recorder.add(sysid, msg)
+
+    def poll(self) -> None:
+        self.hub.poll()
+        while (s := self.state_sub.try_recv()) is not None:
+            try:
+                st = payloads.decode(s.payload.to_bytes(), payloads.VehicleState)
+            except payloads.PayloadError:
+                self.rejected += 1
+                continue
+            self.states.setdefault(st.vid, {})[st.tick] = st
+        while (s := self.done_sub.try_recv()) is not None:
+            try:
+                d = payloads.decode(s.payload.to_bytes(), payloads.TickDone)
+            except payloads.PayloadError:
+                self.rejected += 1
+                continue
+            self.done[d.vid] = max(self.done.get(d.vid, -1), d.tick)
+
+    def _wait(self, ready: Callable[[], bool], timeout_s: float, what: str) -> None:
+        deadline = self.clock() + timeout_s
+        while not ready():
+            if self.clock() > deadline:
+                raise StationError(f"timed out after {timeout_s:.0f} s waiting for {what}")
+            select.select([self.hub.fileno()], [], [], 0.0005)
+            self.poll()
+
+    def _pause(self, seconds: float) -> None:
+        """Keep the links serviced for a moment."""
+        end = self.clock() + seconds
+        while self.clock() < end:
+            select.select([self.hub.fileno()], [], [], 0.005)
+            self.poll()
+
+    # --- publishing -------------------------------------------------------------
+    def publish_world(self) -> None:
+        scn = self.scenario
+        self.pubs["config"].put(
+            payloads.encode(
+                payloads.ScenarioConfig(
+                    toml_text=scn.source.read_text(encoding="utf-8"),
+                    method=self.method,
+                    obstacle_names=tuple(o.name for o in scn.obstacles),
+                )
+            )
+        )
+        for ob in scn.obstacles:
+            self.mesh_pubs[ob.name].put(
+                payloads.encode(
+                    payloads.obstacle_mesh_from_arrays(ob.name, ob.vertices_m, ob.faces)
+                )
+            )
+        self.pubs["poses"].put(
+            payloads.encode(
+                payloads.ObstaclePoses(
+                    t_s=0.0,
+                    poses=tuple(
+                        payloads.ObstaclePose(
+                            name=ob.name,
+                            pos_enu_m=ob.motion.pos0_enu_m,
+                            vel_enu_mps=ob.motion.vel_enu_mps,
+                            yaw_rad=ob.motion.yaw0_rad,
+                            yaw_rate_radps=ob.motion.yaw_rate_radps,
+                        )
+                        for ob in scn.obstacles
+                    ),
+                )
+            )
+        )
+
+    def _leader_payload(self, t_s: float) -> payloads.LeaderState:
+        ls = self.scenario.leader.at(t_s)
+        return payloads.LeaderState(
+            t_s=t_s,
+            pos_enu_m=ls.pos_enu_m,
+            vel_enu_mps=ls.vel_enu_mps,
+            acc_enu_mps2=ls.acc_enu_mps2,
+        )
+
+    # --- mission ----------------------------------------------------------------
+    def command_all(
+        self, command: int, params: tuple[float, ...], what: str, retry_s: float = 20.0
+    ) -> None:
+        """Send one command to every vehicle and wait until each accepts it;
+        TEMPORARILY_REJECTED (e.g. the formation data not yet received) is retried."""
+        n = self.scenario.n_vehicles
+        deadline = self.clock() + retry_s
+        pending = set(range(1, n + 1))
+        while pending:
+            cmds = {vid: self.hub.command(vid, command, *params) for vid in sorted(pending)}
+            batch = list(cmds.values())
+
+            def settled(batch: list[PendingCommand] = batch) -> bool:
+                return all(c.result is not None or c in self.hub.tracker.failed for c in batch)
+
+            self._wait(settled, 10.0, f"{what} acknowledgements")
+            for vid, c in cmds.items():
+                if c.result == m.MAV_RESULT_ACCEPTED:
+                    pending.discard(vid)
+                elif c.result not in (m.MAV_RESULT_TEMPORARILY_REJECTED, None):
+                    raise StationError(f"vehicle {vid} refused {what} (MAV_RESULT {c.result})")
+            if pending:
+                if self.clock() > deadline:
+                    raise StationError(f"vehicles {sorted(pending)} did not accept {what}")
+                self.publish_world()
+                self._pause(0.2)
+
+    def run_lockstep(self, progress: Callable[[float], None] | None = None) -> None:
+        scn = self.scenario
+        n = scn.n_vehicles
+        dt = scn.vehicle.rates.control_dt_s
+        n_ticks = round(scn.duration_s / dt)
+        self.log(
+            f"gcs: waiting for {n} vehicles on udp {self.plan.gcs_port} and zenoh {self.plan.zenoh_endpoint}"
+        )
+        self._wait(
+            lambda: all(v in self.hub.vehicles for v in range(1, n + 1)), 60.0, "vehicle heartbeats"
+        )
+        self._wait(
+            lambda: all(0 in self.states.get(v, {}) for v in range(1, n + 1)),
+            60.0,
+            "vehicle states on zenoh",
+        )
+        self.publish_world()
+        self.command_all(m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm")
+        main, sub = MISSION_MODE
+        self.command_all(
+            m.MAV_CMD_DO_SET_MODE,
+            (float(m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)),
+            "formation start (Mission mode)",
+        )
+        self.log(f"gcs: {n} vehicles armed in formation mode; lockstep for {scn.duration_s:.0f} s")
+        for k in range(n_ticks + 1):
+            self._tick(k)
+            if progress is not None and k % 100 == 0:
+                progress(k * dt)
+        # let the last telemetry arrive
+        end_ms = round(n_ticks * dt * 1000)
+        self._wait(
+            lambda: all(end_ms in self.recorder.pos[v] for v in range(1, n + 1)),
+            10.0,
+            "the last telemetry",
+        )
+        self.recorded_until_ms = end_ms
+        # land everyone (not recorded): keep ticking until all have disarmed
+        self.command_all(m.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, math.nan), "land")
+        k = n_ticks + 1
+        limit = k + round(LANDING_TIMEOUT_S / dt)
+        while k < limit and any(v.armed for v in self.hub.vehicles.values()):
+            self._tick(k)
+            k += 1
+        self.landed = not any(v.armed for v in self.hub.vehicles.values())
+
+    def write_results(self, wall_time_s: float) -> dict[str, Any]:
+        """metrics.json, trajectory.npz, plots and report.md from the telemetry."""
+        from swarm_sitl.metrics import compute_metrics
+        from swarm_sitl.runner import metric_params, write_outputs
+
+        traj = self.recorder.arrays(self.scenario, getattr(self, "recorded_until_ms", None))
+        traj["safety_distance_m"] = np.asarray(0.7)
+        metrics: dict[str, Any] = {
+            "scenario": self.scenario.name,
+            "method": self.method,
+            "source": "mavlink telemetry",
+        }
+        metrics.update(compute_metrics(traj, metric_params(self.scenario)))
+        metrics["wall_time_s"] = wall_time_s
+        metrics["real_time_factor"] = (
+            metrics["sim_time_s"] / wall_time_s if wall_time_s > 0 else math.inf
+        )
+        metrics["rejected_payloads"] = self.rejected
+        metrics["bad_mavlink_datagrams"] = self.hub.bad_datagrams
+        if self.out_dir is not None:
+            write_outputs(self.out_dir, self.scenario, self.method, traj, metrics)
+        return metrics
+
+    def _tick(self, k: int) -> None:
+        """Publish tick k and wait until every vehicle has stepped it."""
+        n = self.scenario.n_vehicles
+        t_k = k * self.scenario.vehicle.rates.control_dt_s
+        agents = tuple(
+            (v, self.states[v][k].agent_pos_enu_m, self.states[v][k].agent_vel_enu_mps)
+            for v in range(1, n + 1)
+        )
+        tick = payloads.ClockTick(tick=k, t_s=t_k, leader=self._leader_payload(t_k), agents=agents)
+        self.pubs["tick"].put(payloads.encode(tick))
+        self._wait(
+            lambda: all(
+                self.done.get(v, -1) >= k and k + 1 in self.states.get(v, {})
+                for v in range(1, n + 1)
+            ),
+            30.0,
+            f"tick {k} from every vehicle",
+        )
+        for v in range(1, n + 1):  # keep memory flat
+            self.states[v].pop(k - 1, None)
+
+    def close(self) -> None:
+        self.hub.close()
+        with contextlib.suppress(Exception):
+            self.session.close()

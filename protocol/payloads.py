@@ -1,0 +1,674 @@
+"""Schemas of every zenoh payload, encoded with msgspec msgpack.
+
+Each payload is a frozen msgspec Struct that refuses unknown fields. On the wire it
+is a msgpack map whose first two entries are `"type"` (the class name, a msgspec
+tag) and `"schema"` (`SCHEMA_VERSION`); floats are float64, so every value comes
+back bit-exact. Maps rather than arrays: a payload can be read by any msgpack tool,
+and a wrong or missing field is reported by name.
+
+Frames and units: world ENU, metres, m/s, m/s^2; quaternions `q_wxyz`, body FLU to
+world ENU; all times `t_s` are simulated seconds; vectors are tuples of 3 floats.
+
+Validation happens in `__post_init__`, which msgspec runs both when a payload is
+built and when it is decoded, so an invalid message cannot exist on either side:
+NaN or inf anywhere, a quaternion that is not unit (within 1e-3), a vehicle id
+outside 1..250, a mesh index outside its vertex list. Building one raises
+`PayloadError`; `decode` turns every way a byte string can be wrong into
+`PayloadError` (never another exception), whose `reason` is one of `REASONS`.
+Vectors given as lists or numpy arrays are stored as tuples of Python floats (ints
+as floats), and lists of entries (`offsets_enu_m`, `poses`, ...) as tuples, so a
+payload is immutable and what is encoded compares equal after decoding.
+
+    data = encode(LeaderState(t_s=1.0, pos_enu_m=(0, 0, 2), ...))
+    msg = decode(sample.payload.to_bytes(), LeaderState)
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Iterable, Sequence
+from typing import Any, Final, TypeVar, cast
+
+import msgspec
+import numpy as np
+import numpy.typing as npt
+
+from protocol.keys import OBSTACLE_NAME_MAX, VID_MAX, VID_MIN, check_obstacle_name
+
+SCHEMA_VERSION: Final = 1
+QUAT_NORM_TOLERANCE: Final = 1e-3
+MODE_NAME_MAX: Final = 32
+GAIN_NAME_MAX: Final = 64
+INT_MAX: Final = 2**63 - 1  # counters fit a signed 64-bit int in every language
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+GainValue = float | str | bool
+
+REASONS: Final = ("size", "msgpack", "type", "schema", "fields", "non_finite", "value")
+
+
+class PayloadError(ValueError):
+    """A payload that must not be used. `reason` is one of `REASONS`:
+
+    size: over `MAX_BYTES` for its type; msgpack: not one well-formed msgpack value;
+    type: not a map tagged with the expected message name; schema: missing or other
+    schema version; fields: missing, unknown or wrongly typed fields; non_finite: a
+    NaN or inf float; value: a value outside its domain (norm, id, index, count).
+    """
+
+    def __init__(self, reason: str, message: str) -> None:
+        super().__init__(message)
+        self.reason = reason
+
+
+# ---------------------------------------------------------------- validation helpers
+
+
+def _set(obj: msgspec.Struct, name: str, value: object) -> None:
+    msgspec.structs.force_setattr(obj, name, value)
+
+
+def _real(where: str, x: object) -> float:
+    if isinstance(x, bool) or not isinstance(x, numbers.Real):
+        raise PayloadError("fields", f"{where} must be a number, got {type(x).__name__}")
+    f = float(x)
+    if not math.isfinite(f):
+        raise PayloadError("non_finite", f"{where} is {f!r}; every float must be finite")
+    return f
+
+
+def _nonneg_real(where: str, x: object) -> float:
+    f = _real(where, x)
+    if f < 0.0:
+        raise PayloadError("value", f"{where} is {f!r}; it must be >= 0")
+    return f
+
+
+def _vector(where: str, v: object, n: int) -> tuple[float, ...]:
+    if isinstance(v, str | bytes):
+        raise PayloadError("fields", f"{where} must be a sequence of {n} numbers")
+    try:
+        items = tuple(cast("Iterable[Any]", v))
+    except TypeError:
+        raise PayloadError(
+            "fields", f"{where} must be a sequence of {n} numbers, got {type(v).__name__}"
+        ) from None
+    if len(items) != n:
+        raise PayloadError("fields", f"{where} has {len(items)} components, expected {n}")
+    return tuple(_real(f"{where}[{k}]", c) for k, c in enumerate(items))
+
+
+def _vec3(where: str, v: object) -> Vec3:
+    x, y, z = _vector(where, v, 3)
+    return (x, y, z)
+
+
+def _count(where: str, x: object) -> int:
+    if isinstance(x, bool) or not isinstance(x, numbers.Integral):
+        raise PayloadError("fields", f"{where} must be an int, got {type(x).__name__}")
+    i = int(x)
+    if not 0 <= i <= INT_MAX:
+        raise PayloadError("value", f"{where} is {i}; it must be in 0..2**63-1")
+    return i
+
+
+def _vid(where: str, x: object) -> int:
+    if isinstance(x, bool) or not isinstance(x, numbers.Integral):
+        raise PayloadError("fields", f"{where} must be an int, got {type(x).__name__}")
+    i = int(x)
+    if not VID_MIN <= i <= VID_MAX:
+        raise PayloadError("value", f"{where} is {i}; vehicle ids are {VID_MIN}..{VID_MAX}")
+    return i
+
+
+def _flag(where: str, x: object) -> bool:
+    if not isinstance(x, bool | np.bool_):
+        raise PayloadError("fields", f"{where} must be a bool, got {type(x).__name__}")
+    return bool(x)
+
+
+def _text(where: str, x: object, max_len: int) -> str:
+    if not isinstance(x, str):
+        raise PayloadError("fields", f"{where} must be a str, got {type(x).__name__}")
+    if not 1 <= len(x) <= max_len or not x.isascii() or not x.isprintable():
+        raise PayloadError("value", f"{where} {x!r} is not 1..{max_len} printable ASCII characters")
+    return x
+
+
+def _obstacle_name(where: str, x: object) -> str:
+    try:
+        return check_obstacle_name(x)
+    except ValueError as e:
+        raise PayloadError("value", f"{where}: {e}") from None
+
+
+def _sequence(where: str, v: object) -> tuple[Any, ...]:
+    if isinstance(v, str | bytes | dict):
+        raise PayloadError("fields", f"{where} must be a sequence, got {type(v).__name__}")
+    try:
+        return tuple(cast("Iterable[Any]", v))
+    except TypeError:
+        raise PayloadError(
+            "fields", f"{where} must be a sequence, got {type(v).__name__}"
+        ) from None
+
+
+def _check_schema(name: str, schema: object) -> None:
+    if schema != SCHEMA_VERSION or isinstance(schema, bool):
+        raise PayloadError(
+            "schema", f"{name} has schema version {schema!r}, expected {SCHEMA_VERSION}"
+        )
+
+
+class _Payload(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True, tag=True):
+    """Common base: tag `type` = class name, then `schema`, then the class's fields."""
+
+    schema: int = SCHEMA_VERSION
+
+
+# ---------------------------------------------------------------- message types
+
+
+class LeaderState(_Payload, frozen=True, kw_only=True):
+    """The virtual leader at simulated time `t_s` (ENU)."""
+
+    t_s: float
+    pos_enu_m: Vec3
+    vel_enu_mps: Vec3
+    acc_enu_mps2: Vec3
+
+    def __post_init__(self) -> None:
+        _check_schema("LeaderState", self.schema)
+        _set(self, "t_s", _real("LeaderState.t_s", self.t_s))
+        for f in ("pos_enu_m", "vel_enu_mps", "acc_enu_mps2"):
+            _set(self, f, _vec3(f"LeaderState.{f}", getattr(self, f)))
+
+
+class VehicleState(_Payload, frozen=True, kw_only=True):
+    """One vehicle at lockstep tick `tick` (simulated time `t_s`).
+
+    `agent_*` is the vehicle's formation reference agent (the state its neighbours
+    consume); `pos_enu_m`, `vel_enu_mps`, `q_wxyz` are the rigid body. `mode` is the
+    flight-mode name shown to users (`protocol.mavlink.mode_name`).
+    """
+
+    vid: int
+    t_s: float
+    tick: int
+    agent_pos_enu_m: Vec3
+    agent_vel_enu_mps: Vec3
+    pos_enu_m: Vec3
+    vel_enu_mps: Vec3
+    q_wxyz: Quat
+    armed: bool
+    landed: bool
+    mode: str
+
+    def __post_init__(self) -> None:
+        n = "VehicleState"
+        _check_schema(n, self.schema)
+        _set(self, "vid", _vid(f"{n}.vid", self.vid))
+        _set(self, "t_s", _real(f"{n}.t_s", self.t_s))
+        _set(self, "tick", _count(f"{n}.tick", self.tick))
+        for f in ("agent_pos_enu_m", "agent_vel_enu_mps", "pos_enu_m", "vel_enu_mps"):
+            _set(self, f, _vec3(f"{n}.{f}", getattr(self, f)))
+        q = _vector(f"{n}.q_wxyz", self.q_wxyz, 4)
+        norm = math.sqrt(sum(c * c for c in q))
+        if abs(norm - 1.0) > QUAT_NORM_TOLERANCE:
+            raise PayloadError(
+                "value", f"{n}.q_wxyz has norm {norm!r}; it must be 1 within {QUAT_NORM_TOLERANCE}"
+            )
+        _set(self, "q_wxyz", q)
+        _set(self, "armed", _flag(f"{n}.armed", self.armed))
+        _set(self, "landed", _flag(f"{n}.landed", self.landed))
+        _text(f"{n}.mode", self.mode, MODE_NAME_MAX)
+
+
+class FormationConfig(_Payload, frozen=True, kw_only=True):
+    """The formation from `phase_start_s` on: slots, topology and gains.
+
+    `offsets_enu_m`: (vid, offset l_i from the leader); every vehicle of the
+    formation appears once. `leader_weights`: (vid, a_i0), vehicles that hear the
+    leader. `adjacency`: (i, j, a_ij), vehicle i hears vehicle j with weight a_ij
+    (i != j). Weights are finite and >= 0; every vid they name has an offset.
+    `gains`: named scalar gains, e.g. {"beta": 3.0, "profile": "paper_bump"}.
+    Whether the leader reaches every vehicle is `vehicle_sim.topology`'s check.
+    """
+
+    t_s: float
+    phase_start_s: float
+    offsets_enu_m: Sequence[tuple[int, Vec3]]
+    leader_weights: Sequence[tuple[int, float]]
+    adjacency: Sequence[tuple[int, int, float]]
+    gains: dict[str, GainValue]
+
+    def __post_init__(self) -> None:
+        n = "FormationConfig"
+        _check_schema(n, self.schema)
+        _set(self, "t_s", _real(f"{n}.t_s", self.t_s))
+        _set(self, "phase_start_s", _real(f"{n}.phase_start_s", self.phase_start_s))
+
+        offsets: list[tuple[int, Vec3]] = []
+        for k, item in enumerate(_sequence(f"{n}.offsets_enu_m", self.offsets_enu_m)):
+            w = f"{n}.offsets_enu_m[{k}]"
+            vid, off = _pair(w, item, 2)
+            offsets.append((_vid(f"{w}.vid", vid), _vec3(f"{w}.offset", off)))
+        if not offsets:
+            raise PayloadError("value", f"{n}.offsets_enu_m is empty")
+        members = _unique(f"{n}.offsets_enu_m", [v for v, _ in offsets])
+
+        weights: list[tuple[int, float]] = []
+        for k, item in enumerate(_sequence(f"{n}.leader_weights", self.leader_weights)):
+            w = f"{n}.leader_weights[{k}]"
+            vid, a = _pair(w, item, 2)
+            weights.append((_member(f"{w}.vid", vid, members), _nonneg_real(f"{w}.weight", a)))
+        _unique(f"{n}.leader_weights", [v for v, _ in weights])
+
+        edges: list[tuple[int, int, float]] = []
+        for k, item in enumerate(_sequence(f"{n}.adjacency", self.adjacency)):
+            w = f"{n}.adjacency[{k}]"
+            i, j, a = _pair(w, item, 3)
+            i, j = _member(f"{w}.i", i, members), _member(f"{w}.j", j, members)
+            if i == j:
+                raise PayloadError("value", f"{w} is a self-loop on vehicle {i}")
+            edges.append((i, j, _nonneg_real(f"{w}.weight", a)))
+        _unique(f"{n}.adjacency", [(i, j) for i, j, _ in edges])
+
+        if not isinstance(self.gains, dict):
+            raise PayloadError("fields", f"{n}.gains must be a dict")
+        gains: dict[str, GainValue] = {}
+        for key, value in self.gains.items():
+            _text(f"{n}.gains key", key, GAIN_NAME_MAX)
+            if isinstance(value, bool | str):
+                gains[key] = value
+            else:
+                gains[key] = _real(f"{n}.gains[{key!r}]", value)
+        _set(self, "offsets_enu_m", tuple(offsets))
+        _set(self, "leader_weights", tuple(weights))
+        _set(self, "adjacency", tuple(edges))
+        _set(self, "gains", gains)
+
+
+def _pair(where: str, item: object, n: int) -> tuple[Any, ...]:
+    t = _sequence(where, item)
+    if len(t) != n:
+        raise PayloadError("fields", f"{where} has {len(t)} entries, expected {n}")
+    return t
+
+
+def _unique(where: str, keys: list[Any]) -> set[Any]:
+    seen: set[Any] = set()
+    for key in keys:
+        if key in seen:
+            raise PayloadError("value", f"{where} names {key!r} twice")
+        seen.add(key)
+    return seen
+
+
+def _member(where: str, vid: object, members: set[Any]) -> int:
+    v = _vid(where, vid)
+    if v not in members:
+        raise PayloadError("value", f"{where} is vehicle {v}, which has no offset")
+    return v
+
+
+class ObstacleMesh(_Payload, frozen=True, kw_only=True):
+    """One obstacle's triangle mesh in its body frame (metres).
+
+    `vertices_m`: float64 little-endian, n_vertices x 3; `faces`: int32
+    little-endian vertex indices, n_faces x 3. Build it with
+    `obstacle_mesh_from_arrays` and read it with `.arrays()`.
+    """
+
+    name: str
+    vertices_m: bytes
+    faces: bytes
+    n_vertices: int
+    n_faces: int
+
+    def __post_init__(self) -> None:
+        n = "ObstacleMesh"
+        _check_schema(n, self.schema)
+        _obstacle_name(f"{n}.name", self.name)
+        for f in ("vertices_m", "faces"):
+            raw = getattr(self, f)
+            if not isinstance(raw, bytes | bytearray | memoryview):
+                raise PayloadError("fields", f"{n}.{f} must be bytes, got {type(raw).__name__}")
+            _set(self, f, bytes(raw))
+        nv = _count(f"{n}.n_vertices", self.n_vertices)
+        nf = _count(f"{n}.n_faces", self.n_faces)
+        if nv < 3 or nv > 2**31 - 1:
+            raise PayloadError("value", f"{n}.n_vertices is {nv}; it must be 3..2**31-1")
+        if nf < 1:
+            raise PayloadError("value", f"{n}.n_faces is {nf}; it must be >= 1")
+        if len(self.vertices_m) != 24 * nv:
+            raise PayloadError(
+                "value", f"{n}.vertices_m has {len(self.vertices_m)} bytes, expected 24 * {nv}"
+            )
+        if len(self.faces) != 12 * nf:
+            raise PayloadError(
+                "value", f"{n}.faces has {len(self.faces)} bytes, expected 12 * {nf}"
+            )
+        _set(self, "n_vertices", nv)
+        _set(self, "n_faces", nf)
+        vertices = np.frombuffer(self.vertices_m, dtype="<f8")
+        if not np.isfinite(vertices).all():
+            raise PayloadError("non_finite", f"{n}.vertices_m holds a NaN or inf coordinate")
+        faces = np.frombuffer(self.faces, dtype="<i4")
+        lo, hi = int(faces.min()), int(faces.max())
+        if lo < 0 or hi >= nv:
+            raise PayloadError(
+                "value", f"{n}.faces holds index {lo if lo < 0 else hi}, outside 0..{nv - 1}"
+            )
+
+    def arrays(self) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+        """(vertices_m [V, 3] float64, faces [F, 3] int64): fresh, writable arrays."""
+        vertices = np.frombuffer(self.vertices_m, dtype="<f8").astype(np.float64)
+        faces = np.frombuffer(self.faces, dtype="<i4").astype(np.int64)
+        return vertices.reshape(self.n_vertices, 3), faces.reshape(self.n_faces, 3)
+
+
+def obstacle_mesh_from_arrays(
+    name: str, vertices: npt.ArrayLike, faces: npt.ArrayLike
+) -> ObstacleMesh:
+    """An ObstacleMesh from vertices [V, 3] (metres) and integer faces [F, 3]."""
+    try:
+        v = np.asarray(vertices, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise PayloadError("fields", f"vertices are not numbers: {e}") from None
+    f = np.asarray(faces)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise PayloadError("value", f"vertices have shape {v.shape}, expected (V, 3)")
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise PayloadError("value", f"faces have shape {f.shape}, expected (F, 3)")
+    if f.size and f.dtype.kind not in "iu":
+        raise PayloadError("fields", f"faces must be integers, got dtype {f.dtype}")
+    if f.size and (int(f.min()) < 0 or int(f.max()) >= len(v)):
+        raise PayloadError("value", f"faces hold an index outside 0..{len(v) - 1}")
+    return ObstacleMesh(
+        name=name,
+        vertices_m=v.astype("<f8").tobytes(),
+        faces=f.astype("<i4").tobytes(),
+        n_vertices=len(v),
+        n_faces=len(f),
+    )
+
+
+class ObstaclePose(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True):
+    """Pose of one obstacle's body frame at the enclosing ObstaclePoses.t_s.
+
+    Not a payload on its own (no tag, no schema: ObstaclePoses carries them).
+    Motion law: position moves at the constant `vel_enu_mps`, yaw (about ENU z) at
+    the constant `yaw_rate_radps`, so a receiver can extrapolate (`extrapolate`).
+    """
+
+    name: str
+    pos_enu_m: Vec3
+    vel_enu_mps: Vec3
+    yaw_rad: float
+    yaw_rate_radps: float
+
+    def __post_init__(self) -> None:
+        n = "ObstaclePose"
+        _obstacle_name(f"{n}.name", self.name)
+        _set(self, "pos_enu_m", _vec3(f"{n}.pos_enu_m", self.pos_enu_m))
+        _set(self, "vel_enu_mps", _vec3(f"{n}.vel_enu_mps", self.vel_enu_mps))
+        _set(self, "yaw_rad", _real(f"{n}.yaw_rad", self.yaw_rad))
+        _set(self, "yaw_rate_radps", _real(f"{n}.yaw_rate_radps", self.yaw_rate_radps))
+
+    def extrapolate(self, dt_s: float) -> ObstaclePose:
+        """The pose `dt_s` later under the linear + yaw-rate law (yaw not wrapped)."""
+        x, y, z = self.pos_enu_m
+        vx, vy, vz = self.vel_enu_mps
+        return msgspec.structs.replace(
+            self,
+            pos_enu_m=(x + vx * dt_s, y + vy * dt_s, z + vz * dt_s),
+            yaw_rad=self.yaw_rad + self.yaw_rate_radps * dt_s,
+        )
+
+
+class ObstaclePoses(_Payload, frozen=True, kw_only=True):
+    """Poses of all obstacles at simulated time `t_s` (names unique)."""
+
+    t_s: float
+    poses: Sequence[ObstaclePose]
+
+    def __post_init__(self) -> None:
+        n = "ObstaclePoses"
+        _check_schema(n, self.schema)
+        _set(self, "t_s", _real(f"{n}.t_s", self.t_s))
+        poses = _sequence(f"{n}.poses", self.poses)
+        for k, p in enumerate(poses):
+            if not isinstance(p, ObstaclePose):
+                raise PayloadError("fields", f"{n}.poses[{k}] must be an ObstaclePose")
+        _unique(f"{n}.poses", [p.name for p in poses])
+        _set(self, "poses", poses)
+
+    def at(self, t_s: float) -> ObstaclePoses:
+        """All poses extrapolated to simulated time `t_s`."""
+        dt_s = t_s - self.t_s
+        return ObstaclePoses(t_s=t_s, poses=tuple(p.extrapolate(dt_s) for p in self.poses))
+
+
+def _agents(where: str, v: object) -> tuple[tuple[int, Vec3, Vec3], ...]:
+    items = _sequence(where, v)
+    out = []
+    for k, item in enumerate(items):
+        row = _sequence(f"{where}[{k}]", item)
+        if len(row) != 3:
+            raise PayloadError("fields", f"{where}[{k}] must be (vid, position, velocity)")
+        out.append(
+            (
+                _vid(f"{where}[{k}].vid", row[0]),
+                _vec3(f"{where}[{k}].pos", row[1]),
+                _vec3(f"{where}[{k}].vel", row[2]),
+            )
+        )
+    _unique(where, [vid for vid, _, _ in out])
+    return tuple(out)
+
+
+def _positions(where: str, v: object) -> tuple[tuple[int, Vec3], ...]:
+    items = _sequence(where, v)
+    out = []
+    for k, item in enumerate(items):
+        pair = _sequence(f"{where}[{k}]", item)
+        if len(pair) != 2:
+            raise PayloadError("fields", f"{where}[{k}] must be (vid, position)")
+        out.append((_vid(f"{where}[{k}].vid", pair[0]), _vec3(f"{where}[{k}].pos", pair[1])))
+    _unique(where, [vid for vid, _ in out])
+    return tuple(out)
+
+
+class ClockTick(_Payload, frozen=True, kw_only=True):
+    """Lockstep: advance to tick `tick` (simulated time `t_s`); the leader there,
+    and every vehicle's formation-agent (position, velocity) at `t_s`, relayed
+    by the ground station that holds the clock. A vehicle takes its
+    in-neighbours' states for the consensus term and the others' positions for
+    repulsion (standing in for onboard sensing). Relaying them in the tick,
+    instead of waiting for each neighbour's own message, makes a lockstep run
+    immune to subscription races."""
+
+    tick: int
+    t_s: float
+    leader: LeaderState
+    agents: tuple[tuple[int, Vec3, Vec3], ...] = ()
+
+    def __post_init__(self) -> None:
+        n = "ClockTick"
+        _check_schema(n, self.schema)
+        _set(self, "tick", _count(f"{n}.tick", self.tick))
+        _set(self, "t_s", _real(f"{n}.t_s", self.t_s))
+        if not isinstance(self.leader, LeaderState):
+            raise PayloadError("fields", f"{n}.leader must be a LeaderState")
+        _set(self, "agents", _agents(f"{n}.agents", self.agents))
+
+
+class Proximity(_Payload, frozen=True, kw_only=True):
+    """Real time: the vehicles' agent positions at `t_s` (see ClockTick.positions)."""
+
+    t_s: float
+    positions: tuple[tuple[int, Vec3], ...]
+
+    def __post_init__(self) -> None:
+        n = "Proximity"
+        _check_schema(n, self.schema)
+        _set(self, "t_s", _real(f"{n}.t_s", self.t_s))
+        _set(self, "positions", _positions(f"{n}.positions", self.positions))
+
+
+SCENARIO_METHODS: Final = ("proposed", "apf")
+MAX_SCENARIO_TEXT: Final = 60 * 1024
+
+
+class ScenarioConfig(_Payload, frozen=True, kw_only=True):
+    """The scenario file's text (formation schedule, topology, gains, disturbance)
+    and the avoidance method, so a vehicle on another machine needs no files; it
+    parses the text with the same loader (vehicle_sim.scenario) and rejects it if
+    invalid. Obstacles travel separately as ObstacleMesh and ObstaclePoses;
+    `obstacle_names` says which ones a vehicle must have before flying."""
+
+    toml_text: str
+    method: str
+    obstacle_names: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        n = "ScenarioConfig"
+        _check_schema(n, self.schema)
+        if not isinstance(self.toml_text, str) or not 1 <= len(self.toml_text) <= MAX_SCENARIO_TEXT:
+            raise PayloadError(
+                "value", f"{n}.toml_text must be 1..{MAX_SCENARIO_TEXT} characters of text"
+            )
+        if self.method not in SCENARIO_METHODS:
+            raise PayloadError(
+                "value", f"{n}.method must be one of {SCENARIO_METHODS}, got {self.method!r}"
+            )
+        names = tuple(
+            _obstacle_name(f"{n}.obstacle_names[{k}]", x)
+            for k, x in enumerate(_sequence(f"{n}.obstacle_names", self.obstacle_names))
+        )
+        _unique(f"{n}.obstacle_names", list(names))
+        _set(self, "obstacle_names", names)
+
+
+class TickDone(_Payload, frozen=True, kw_only=True):
+    """Lockstep: vehicle `vid` has finished tick `tick` and published its state."""
+
+    vid: int
+    tick: int
+
+    def __post_init__(self) -> None:
+        _check_schema("TickDone", self.schema)
+        _set(self, "vid", _vid("TickDone.vid", self.vid))
+        _set(self, "tick", _count("TickDone.tick", self.tick))
+
+
+# ---------------------------------------------------------------- encode / decode
+
+KIB: Final = 1024
+MAX_BYTES: Final[dict[type[msgspec.Struct], int]] = {
+    LeaderState: 4 * KIB,
+    VehicleState: 4 * KIB,
+    ClockTick: 16 * KIB,
+    Proximity: 16 * KIB,
+    TickDone: 4 * KIB,
+    ScenarioConfig: 64 * KIB,
+    # grows with the fleet / the number of obstacles (about 170 bytes a pose)
+    FormationConfig: 64 * KIB,
+    ObstaclePoses: 64 * KIB,
+    ObstacleMesh: 8 * KIB * KIB,
+}
+
+P = TypeVar("P", bound=msgspec.Struct)
+
+_ENCODER = msgspec.msgpack.Encoder()
+_DECODERS: dict[type[msgspec.Struct], msgspec.msgpack.Decoder[Any]] = {
+    t: msgspec.msgpack.Decoder(t) for t in MAX_BYTES
+}
+
+
+class _Envelope(msgspec.Struct):
+    """The two leading entries of every payload; all other entries are skipped."""
+
+    type: Any = None
+    schema: Any = None
+
+
+_ENVELOPE = msgspec.msgpack.Decoder(_Envelope)
+
+
+def encode(msg: msgspec.Struct) -> bytes:
+    """msgpack bytes of a payload; PayloadError("size") if over its MAX_BYTES."""
+    limit = MAX_BYTES.get(type(msg))
+    if limit is None:
+        raise TypeError(f"{type(msg).__name__} is not a protocol payload type")
+    data = _ENCODER.encode(msg)
+    if len(data) > limit:
+        raise PayloadError(
+            "size",
+            f"{type(msg).__name__} encodes to {len(data)} bytes, over its {limit}-byte limit",
+        )
+    return data
+
+
+def decode(data: bytes | bytearray | memoryview, type_: type[P]) -> P:
+    """The payload of type `type_` in `data`, validated; PayloadError otherwise."""
+    limit = MAX_BYTES.get(type_)
+    if limit is None:
+        raise TypeError(f"{getattr(type_, '__name__', type_)!r} is not a protocol payload type")
+    name = type_.__name__
+    if not isinstance(data, bytes | bytearray | memoryview):
+        raise PayloadError("msgpack", f"{name} payload must be bytes, got {type(data).__name__}")
+    size = memoryview(data).nbytes
+    if size > limit:
+        raise PayloadError("size", f"{name} payload is {size} bytes, over its {limit}-byte limit")
+    try:
+        head = _ENVELOPE.decode(data)
+    except msgspec.ValidationError:
+        raise PayloadError("type", f"{name} payload is not a msgpack map") from None
+    except (msgspec.DecodeError, RecursionError) as e:
+        raise PayloadError("msgpack", f"{name} payload is not valid msgpack: {e}") from None
+    if head.type != name:
+        got = "no 'type' entry" if head.type is None else f"a {head.type!r} message"
+        raise PayloadError("type", f"expected a {name} payload, got {got}")
+    if type(head.schema) is not int:
+        raise PayloadError("schema", f"{name} payload has no int 'schema' entry")
+    if head.schema != SCHEMA_VERSION:
+        raise PayloadError(
+            "schema",
+            f"{name} payload has schema version {head.schema}, this build reads {SCHEMA_VERSION}",
+        )
+    try:
+        msg: P = _DECODERS[type_].decode(data)
+    except msgspec.ValidationError as e:
+        cause = e.__cause__
+        if isinstance(cause, PayloadError):
+            raise PayloadError(cause.reason, f"{name} payload: {e}") from None
+        raise PayloadError("fields", f"{name} payload: {e}") from None
+    except (msgspec.DecodeError, RecursionError) as e:
+        raise PayloadError("msgpack", f"{name} payload is not valid msgpack: {e}") from None
+    return msg
+
+
+__all__ = [
+    "MAX_BYTES",
+    "OBSTACLE_NAME_MAX",
+    "REASONS",
+    "SCHEMA_VERSION",
+    "ClockTick",
+    "FormationConfig",
+    "LeaderState",
+    "ObstacleMesh",
+    "ObstaclePose",
+    "ObstaclePoses",
+    "PayloadError",
+    "Proximity",
+    "ScenarioConfig",
+    "TickDone",
+    "VehicleState",
+    "decode",
+    "encode",
+    "obstacle_mesh_from_arrays",
+]

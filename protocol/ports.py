@@ -1,0 +1,224 @@
+"""The PX4-SITL-style port plan of a swarm run, every port shifted by one offset.
+
+Vehicle I (1-based, its MAVLink system id) has two UDP links, as a PX4 SITL
+instance does:
+
+    API (offboard) link   binds host:(14580 + I + offset), sends to host:(14540 + I + offset)
+                          MAVSDK listens there: udpin://0.0.0.0:14541 for vehicle 1
+    ground-station link   binds host:(18570 + I + offset), sends to host:(14550 + offset)
+                          our ground station, and QGroundControl by default, listen there
+
+plus, for the whole run, the zenoh router at tcp/host:(7447 + offset) and the web
+view on TCP 8080 (shifted too only with `shift_web=True`). With offset 0 every
+number is what PX4, MAVSDK and QGroundControl expect, so the stock tools connect
+without flags; a non-zero offset lets test runs sit side by side.
+
+The plan holds at most 9 vehicles (`MAX_VEHICLES`): vehicle 10's API port would be
+the ground-station port 14550, and from vehicle 41 on the API ports run into the
+vehicles' own bind ports. `check(n_vehicles)` rejects such a plan by naming the
+clash, and any plan that leaves 1024..65535.
+
+`mavproxy_master(i)` talks to one vehicle by sending to its ground-station link
+(`udpout:`, so MAVProxy speaks first and `--cmd` works; notes section 3); for
+that, a vehicle link must also answer the address it last heard from, not only its
+configured remote. `mavproxy_fleet_master` listens on the ground-station port
+instead and sees every vehicle (a ground station must not run on that port then).
+
+Pure except `free_port_offset`, the one function of the pure `protocol` modules that
+opens sockets: it binds (and at once closes) test sockets to find an offset free
+right now.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import random
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Final, Literal, NamedTuple
+
+API_REMOTE_BASE: Final = 14540
+API_LOCAL_BASE: Final = 14580
+GCS_LOCAL_BASE: Final = 18570
+GCS_PORT: Final = 14550
+ZENOH_PORT: Final = 7447
+WEB_PORT: Final = 8080
+MAX_VEHICLES: Final = GCS_PORT - API_REMOTE_BASE - 1  # 9
+PORT_MIN: Final = 1024
+PORT_MAX: Final = 65535
+
+# Offsets tried by free_port_offset: multiples of 100 in 100..6900. For fleets of
+# up to MAX_VEHICLES no two of these plans share a port (checked by the tests), all
+# ports stay below Linux's ephemeral range (32768..), and offset 0, the stock tools'
+# ports, is never taken by a test.
+DEFAULT_OFFSET_CANDIDATES: Final = tuple(range(100, 7000, 100))
+
+Proto = Literal["udp", "tcp"]
+
+
+class PortUse(NamedTuple):
+    """One port of a plan: who binds it, on which address and protocol."""
+
+    role: str
+    proto: Proto
+    bind_host: str
+    port: int
+
+
+@dataclass(frozen=True)
+class PortPlan:
+    """All addresses of one run. `host` is an IPv4 address where everything lives."""
+
+    offset: int = 0
+    host: str = "127.0.0.1"
+    shift_web: bool = False
+
+    def __post_init__(self) -> None:
+        if isinstance(self.offset, bool) or not isinstance(self.offset, int):
+            raise ValueError(f"port offset must be an int, got {self.offset!r}")
+        try:
+            ipaddress.IPv4Address(self.host)
+        except ValueError:
+            raise ValueError(f"host {self.host!r} is not an IPv4 address") from None
+
+    def _vehicle(self, i: int) -> int:
+        if isinstance(i, bool) or not isinstance(i, int) or i < 1:
+            raise ValueError(f"vehicle index must be an int >= 1, got {i!r}")
+        return i
+
+    def vehicle_api_remote(self, i: int) -> tuple[str, int]:
+        """Where vehicle i sends its API link (MAVSDK binds this port)."""
+        return (self.host, API_REMOTE_BASE + self._vehicle(i) + self.offset)
+
+    def vehicle_api_local(self, i: int) -> tuple[str, int]:
+        """Where vehicle i binds its API link."""
+        return (self.host, API_LOCAL_BASE + self._vehicle(i) + self.offset)
+
+    def vehicle_gcs_local(self, i: int) -> tuple[str, int]:
+        """Where vehicle i binds its ground-station link."""
+        return (self.host, GCS_LOCAL_BASE + self._vehicle(i) + self.offset)
+
+    def vehicle_gcs_remote(self, i: int) -> tuple[str, int]:
+        """Where vehicle i sends its ground-station link: the GCS port."""
+        self._vehicle(i)
+        return (self.host, self.gcs_port)
+
+    @property
+    def gcs_port(self) -> int:
+        """UDP port the ground station (or QGroundControl) binds; all vehicles send to it."""
+        return GCS_PORT + self.offset
+
+    @property
+    def zenoh_port(self) -> int:
+        return ZENOH_PORT + self.offset
+
+    @property
+    def zenoh_endpoint(self) -> str:
+        """The zenoh router's listen/connect endpoint, e.g. "tcp/127.0.0.1:7447"."""
+        return f"tcp/{self.host}:{self.zenoh_port}"
+
+    @property
+    def web_port(self) -> int:
+        return WEB_PORT + (self.offset if self.shift_web else 0)
+
+    def mavsdk_url(self, i: int) -> str:
+        """MAVSDK connection string for vehicle i, e.g. "udpin://0.0.0.0:14541"."""
+        return f"udpin://0.0.0.0:{self.vehicle_api_remote(i)[1]}"
+
+    def mavproxy_master(self, i: int) -> str:
+        """MAVProxy --master for vehicle i alone: "udpout:HOST:(18570 + i + offset)"."""
+        host, port = self.vehicle_gcs_local(i)
+        return f"udpout:{host}:{port}"
+
+    @property
+    def mavproxy_fleet_master(self) -> str:
+        """MAVProxy --master that listens on the GCS port: "udpin:HOST:(14550 + offset)"."""
+        return f"udpin:{self.host}:{self.gcs_port}"
+
+    def port_uses(self, n_vehicles: int) -> list[PortUse]:
+        """Every port a run of `n_vehicles` binds (web view included), by role."""
+        if isinstance(n_vehicles, bool) or not isinstance(n_vehicles, int) or n_vehicles < 1:
+            raise ValueError(f"n_vehicles must be an int >= 1, got {n_vehicles!r}")
+        uses = [
+            PortUse("gcs", "udp", self.host, self.gcs_port),
+            PortUse("zenoh", "tcp", self.host, self.zenoh_port),
+            PortUse("web", "tcp", self.host, self.web_port),
+        ]
+        for i in range(1, n_vehicles + 1):
+            uses += [
+                PortUse(
+                    f"vehicle {i} api remote (MAVSDK)",
+                    "udp",
+                    "0.0.0.0",
+                    self.vehicle_api_remote(i)[1],
+                ),
+                PortUse(f"vehicle {i} api local", "udp", self.host, self.vehicle_api_local(i)[1]),
+                PortUse(f"vehicle {i} gcs local", "udp", self.host, self.vehicle_gcs_local(i)[1]),
+            ]
+        return uses
+
+    def check(self, n_vehicles: int) -> None:
+        """Raise ValueError unless every port is in 1024..65535 and no two coincide."""
+        seen: dict[int, str] = {}
+        for use in self.port_uses(n_vehicles):
+            if not PORT_MIN <= use.port <= PORT_MAX:
+                raise ValueError(
+                    f"offset {self.offset}: {use.role} port {use.port} is outside {PORT_MIN}..{PORT_MAX}"
+                )
+            if use.port in seen:
+                raise ValueError(
+                    f"offset {self.offset}, {n_vehicles} vehicles: {use.role} and {seen[use.port]} "
+                    f"both use port {use.port} (the plan holds at most {MAX_VEHICLES} vehicles)"
+                )
+            seen[use.port] = use.role
+
+
+def _bind_all(uses: Iterable[PortUse]) -> bool:
+    import socket  # here, so that importing this module opens no socket machinery
+
+    held: list[socket.socket] = []
+    try:
+        for use in uses:
+            kind = socket.SOCK_DGRAM if use.proto == "udp" else socket.SOCK_STREAM
+            s = socket.socket(socket.AF_INET, kind)
+            held.append(s)
+            if use.proto == "tcp":
+                # a listener in TIME_WAIT does not block a new server that sets it too
+                s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind((use.bind_host, use.port))
+            except OSError:
+                return False
+        return True
+    finally:
+        for s in held:
+            s.close()
+
+
+def free_port_offset(
+    n_vehicles: int,
+    *,
+    host: str = "127.0.0.1",
+    shift_web: bool = True,
+    candidates: Sequence[int] = DEFAULT_OFFSET_CANDIDATES,
+    rng: random.Random | None = None,
+) -> int:
+    """An offset whose plan for `n_vehicles` has every port free right now.
+
+    Opens sockets: binds a test socket on each port of a candidate plan (the address
+    and protocol its user will bind), closes them all, and returns the first offset
+    that bound completely. Candidates are tried in random order, so parallel test
+    workers rarely pick the same one; the ports can still be taken between this
+    call and their use, so bind promptly. Use the result as
+    `PortPlan(offset, host, shift_web=shift_web)`. RuntimeError if none is free.
+    """
+    order = list(candidates)
+    (rng or random.Random()).shuffle(order)
+    for offset in order:
+        plan = PortPlan(offset, host, shift_web=shift_web)
+        plan.check(n_vehicles)
+        if _bind_all(plan.port_uses(n_vehicles)):
+            return offset
+    raise RuntimeError(
+        f"no free port offset for {n_vehicles} vehicles among {len(order)} candidates"
+    )

@@ -1,0 +1,119 @@
+"""The PX4-style port plan: numbers, validation, and finding a free offset."""
+
+from __future__ import annotations
+
+import itertools
+import random
+import socket
+
+import pytest
+
+from protocol.ports import (
+    DEFAULT_OFFSET_CANDIDATES,
+    MAX_VEHICLES,
+    PortPlan,
+    free_port_offset,
+)
+
+
+def test_stock_numbers_at_offset_zero() -> None:
+    plan = PortPlan()
+    assert plan.vehicle_api_remote(1) == ("127.0.0.1", 14541)
+    assert plan.vehicle_api_local(1) == ("127.0.0.1", 14581)
+    assert plan.vehicle_gcs_local(1) == ("127.0.0.1", 18571)
+    assert plan.vehicle_gcs_remote(4) == ("127.0.0.1", 14550)
+    assert plan.vehicle_api_remote(4) == ("127.0.0.1", 14544)
+    assert plan.gcs_port == 14550
+    assert plan.zenoh_endpoint == "tcp/127.0.0.1:7447"
+    assert plan.web_port == 8080
+    assert plan.mavsdk_url(1) == "udpin://0.0.0.0:14541"
+    assert plan.mavproxy_master(2) == "udpout:127.0.0.1:18572"
+    assert plan.mavproxy_fleet_master == "udpin:127.0.0.1:14550"
+
+
+def test_offset_shifts_every_port_but_the_web_unless_asked() -> None:
+    plan = PortPlan(offset=300, host="127.0.0.2")
+    assert plan.vehicle_api_remote(2) == ("127.0.0.2", 14842)
+    assert plan.vehicle_api_local(2) == ("127.0.0.2", 14882)
+    assert plan.vehicle_gcs_local(2) == ("127.0.0.2", 18872)
+    assert plan.gcs_port == 14850
+    assert plan.zenoh_endpoint == "tcp/127.0.0.2:7747"
+    assert plan.mavsdk_url(2) == "udpin://0.0.0.0:14842"
+    assert plan.web_port == 8080
+    assert PortPlan(offset=300, shift_web=True).web_port == 8380
+
+
+def test_plan_is_frozen_and_validated() -> None:
+    plan = PortPlan()
+    with pytest.raises(AttributeError):
+        plan.offset = 5  # type: ignore[misc]
+    for kwargs in [{"offset": 1.5}, {"offset": True}, {"host": "localhost"}, {"host": "::1"}]:
+        with pytest.raises(ValueError):
+            PortPlan(**kwargs)  # type: ignore[arg-type]
+    for bad in (0, -1, True):
+        with pytest.raises(ValueError):
+            plan.vehicle_api_remote(bad)
+
+
+def test_check_holds_up_to_nine_vehicles() -> None:
+    assert MAX_VEHICLES == 9
+    for n in range(1, MAX_VEHICLES + 1):
+        PortPlan().check(n)
+    with pytest.raises(ValueError, match=r"vehicle 10 api remote.*gcs|gcs.*vehicle 10 api remote"):
+        PortPlan().check(10)
+
+
+def test_check_keeps_ports_in_range() -> None:
+    PortPlan(offset=-6423).check(4)  # zenoh lands on 1024
+    with pytest.raises(ValueError, match="zenoh port 1023"):
+        PortPlan(offset=-6424).check(4)
+    PortPlan(offset=65535 - 18579).check(9)
+    with pytest.raises(ValueError, match="65536"):
+        PortPlan(offset=65536 - 18579).check(9)
+    with pytest.raises(ValueError, match="n_vehicles"):
+        PortPlan().check(0)
+
+
+def test_check_finds_the_web_port_colliding_with_zenoh() -> None:
+    with pytest.raises(ValueError, match=r"web and zenoh|zenoh and web"):
+        PortPlan(offset=8080 - 7447).check(1)
+    PortPlan(offset=8080 - 7447, shift_web=True).check(1)
+
+
+def test_candidate_offsets_never_share_a_port() -> None:
+    ports = {}
+    for offset in DEFAULT_OFFSET_CANDIDATES:
+        plan = PortPlan(offset, shift_web=True)
+        plan.check(MAX_VEHICLES)
+        used = {u.port for u in plan.port_uses(MAX_VEHICLES)}
+        assert max(used) < 32768  # below Linux's ephemeral range
+        ports[offset] = used
+    for a, b in itertools.combinations(ports, 2):
+        assert not ports[a] & ports[b], (a, b)
+    assert 0 not in DEFAULT_OFFSET_CANDIDATES
+
+
+def test_free_port_offset_binds_and_skips_busy_plans() -> None:
+    rng = random.Random(1)
+    offset = free_port_offset(4, rng=rng)
+    assert offset in DEFAULT_OFFSET_CANDIDATES
+    a, b = DEFAULT_OFFSET_CANDIDATES[:2]
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
+        try:
+            busy.bind(PortPlan(a).vehicle_gcs_local(3))
+        except OSError:
+            pytest.skip("the port this test occupies is taken already")
+        assert free_port_offset(3, candidates=[a, b], rng=rng) in (b,)
+        assert free_port_offset(2, candidates=[a], rng=rng) == a  # vehicle 3 not in the plan
+        with pytest.raises(RuntimeError, match="no free port offset"):
+            free_port_offset(3, candidates=[a], rng=rng)
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as busy:
+        busy.bind(("127.0.0.1", PortPlan(a).zenoh_port))
+        busy.listen()
+        with pytest.raises(RuntimeError):
+            free_port_offset(1, candidates=[a], rng=rng)
+
+
+def test_free_port_offset_refuses_a_fleet_the_plan_cannot_hold() -> None:
+    with pytest.raises(ValueError, match="at most 9"):
+        free_port_offset(10)

@@ -1,0 +1,67 @@
+"""One MAVLink 2 endpoint over UDP: a bound local port, a remote to send to.
+
+The network layer only: pymavlink's `MAVLink` object packs and parses, this
+class owns the socket. Like PX4 SITL, a link sends to a configured remote and
+also answers whoever last talked to it (so a client on another port works).
+Malformed datagrams are counted and dropped, never raised.
+"""
+
+from __future__ import annotations
+
+import socket
+from typing import Any
+
+from protocol.mavlink import mavlink2
+
+
+class UdpMavLink:
+    def __init__(
+        self, local: tuple[str, int], remote: tuple[str, int], sysid: int, compid: int
+    ) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.bind(local)
+        self.sock.setblocking(False)
+        self.remote = remote
+        self.peers: set[tuple[str, int]] = {remote}
+        self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.mav.robust_parsing = True
+        self.bad_datagrams = 0
+        self.sent = 0
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def send(self, msg: Any) -> None:
+        data = msg.pack(self.mav)
+        for peer in self.peers:
+            try:
+                self.sock.sendto(data, peer)
+                self.sent += 1
+            except OSError:
+                pass  # nobody listening there yet (ICMP refused): not an error for UDP
+
+    def receive(self) -> list[tuple[Any, tuple[str, int]]]:
+        """Every complete message waiting on the socket, with its sender address."""
+        out: list[tuple[Any, tuple[str, int]]] = []
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return out
+            except OSError:
+                return out
+            try:
+                msgs = self.mav.parse_buffer(data) or []
+            except Exception:  # pymavlink raises several types on garbage
+                self.bad_datagrams += 1
+                continue
+            good = [m for m in msgs if m.get_type() != "BAD_DATA"]
+            if len(good) != len(msgs) or not good:
+                self.bad_datagrams += 1
+            if good and addr not in self.peers:
+                self.peers.add(addr)
+            out.extend((m, addr) for m in good)
+
+    def close(self) -> None:
+        self.sock.close()

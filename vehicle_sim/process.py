@@ -1,0 +1,410 @@
+"""`swarm-sitl vehicle --id I`: one simulated quadrotor as its own OS process.
+
+The shell around the pure core. It holds:
+- two MAVLink 2 UDP links, as a PX4 SITL has: the API link where MAVSDK
+  connects and the ground-station link (ports in protocol.ports);
+- the autopilot mode logic, the tracker and the physics (`vehicle_tick`, the
+  same code the in-process runner steps);
+- a zenoh client session (`FleetLink`) for the formation.
+
+Two clocks drive the same `step()`:
+- real time: ticks follow the wall clock, scaled by `speed`, and the loop
+  catches up in simulated time when the OS wakes it late instead of dropping
+  steps;
+- lockstep: the ground station's ClockTick k starts tick k, and the vehicle
+  reports TickDone k.
+
+Telemetry is stamped with simulated time and sent on tick boundaries, so a
+lockstep run is deterministic whatever order datagrams arrive in.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from protocol import frames, payloads
+from protocol.mavlink import AUTOPILOT_COMPID, mavlink2
+from protocol.ports import PortPlan
+from protocol.session import client_config, open_session
+from vehicle_sim import autopilot as ap_mod
+from vehicle_sim import telemetry
+from vehicle_sim.autopilot import AutopilotParams, Mode, OffboardSetpoint, Result
+from vehicle_sim.dynamics import landed_state
+from vehicle_sim.fleet_link import FleetLink
+from vehicle_sim.formation import AgentState, LeaderState
+from vehicle_sim.mav_link import UdpMavLink
+from vehicle_sim.onboard import FormationInputs, OnboardConfig, OnboardState, vehicle_tick
+from vehicle_sim.params import VehicleParams
+from vehicle_sim.swarm import onboard_config
+from vehicle_sim.vehicle import initial_vehicle_state
+
+m = mavlink2
+
+MAV_RESULTS = {
+    Result.ACCEPTED: m.MAV_RESULT_ACCEPTED,
+    Result.DENIED: m.MAV_RESULT_DENIED,
+    Result.TEMPORARILY_REJECTED: m.MAV_RESULT_TEMPORARILY_REJECTED,
+    Result.UNSUPPORTED: m.MAV_RESULT_UNSUPPORTED,
+}
+FORCE_MAGIC = 21196  # MAV_CMD_COMPONENT_ARM_DISARM param2 for force/kill
+ROUTER_WAIT_S = 60.0  # a vehicle may start before the ground station's router  # lockstep: longest wait for a neighbour's state of this tick
+
+
+@dataclass
+class VehicleProcess:
+    vid: int
+    plan: PortPlan
+    home: frames.Home = field(default_factory=frames.Home)
+    start_enu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    params: VehicleParams = field(default_factory=VehicleParams)
+    ap_params: AutopilotParams = field(default_factory=AutopilotParams)
+    fleet: str | None = None
+    """zenoh fleet name; None flies alone without a formation link."""
+    clock: Callable[[], float] = time.monotonic
+
+    def __post_init__(self) -> None:
+        body = landed_state(self.start_enu_m)
+        vs = initial_vehicle_state(body, self.params)
+        self.state = OnboardState(vs, AgentState(body.pos_enu_m, (0.0, 0.0, 0.0)))
+        self.ap = ap_mod.initial_autopilot(body)
+        self.tick = 0
+        self.links = [
+            UdpMavLink(
+                self.plan.vehicle_api_local(self.vid),
+                self.plan.vehicle_api_remote(self.vid),
+                self.vid,
+                AUTOPILOT_COMPID,
+            ),
+            UdpMavLink(
+                self.plan.vehicle_gcs_local(self.vid),
+                self.plan.vehicle_gcs_remote(self.vid),
+                self.vid,
+                AUTOPILOT_COMPID,
+            ),
+        ]
+        dt = self.params.rates.control_dt_s
+        self.every = {n: max(1, round(s / dt)) for n, s in telemetry.DEFAULT_INTERVALS_S.items()}
+        self.pending_once: set[str] = set()
+        self.ctx = telemetry.TelemetryContext(self.home, 0)
+        self.ignored_other_target = 0
+        self.flags_since_sample = 0
+        self.session: Any = None
+        self.fleet_link: FleetLink | None = None
+        if self.fleet is not None:
+            self.session = open_session(
+                lambda: client_config([self.plan.zenoh_endpoint]), retry_for_s=ROUTER_WAIT_S
+            )
+            self.fleet_link = FleetLink(self.session, self.fleet, self.vid)
+
+    @property
+    def t_s(self) -> float:
+        return self.tick * self.params.rates.control_dt_s
+
+    # --- MAVLink in -------------------------------------------------------
+    def _for_me(self, msg: Any) -> bool:
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
+        return ts in (0, self.vid) and tc in (0, AUTOPILOT_COMPID)
+
+    def handle_mavlink(self) -> None:
+        for link in self.links:
+            for msg, _ in link.receive():
+                if not self._for_me(msg):
+                    self.ignored_other_target += 1
+                    continue
+                kind = msg.get_type()
+                if kind in ("COMMAND_LONG", "COMMAND_INT"):
+                    result = self._command(msg)
+                    link.send(
+                        m.MAVLink_command_ack_message(
+                            msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+                        )
+                    )
+                elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+                    self._setpoint(msg)
+
+    def _formation_ready(self) -> bool:
+        fl = self.fleet_link
+        return fl is not None and fl.ready()
+
+    def _command(self, msg: Any) -> int:
+        body = self.state.vehicle.body
+        c = msg.command
+        p = [msg.param1, msg.param2, msg.param3, msg.param4]
+        if c == m.MAV_CMD_COMPONENT_ARM_DISARM:
+            self.ap, r = ap_mod.arm(self.ap, body, p[0] > 0.5, abs(p[1] - FORCE_MAGIC) < 0.5)
+            return MAV_RESULTS[r]
+        if c == m.MAV_CMD_NAV_TAKEOFF:
+            alt = getattr(msg, "param7", math.nan)
+            rel = alt - self.home.alt_m if math.isfinite(alt) else None
+            self.ap, r = ap_mod.takeoff(self.ap, body, self.ap_params, rel)
+            return MAV_RESULTS[r]
+        modes = {
+            m.MAV_CMD_NAV_LAND: Mode.LAND,
+            m.MAV_CMD_NAV_RETURN_TO_LAUNCH: Mode.RTL,
+            m.MAV_CMD_MISSION_START: Mode.FORMATION,
+        }
+        if c in modes:
+            self.ap, r = ap_mod.set_mode(
+                self.ap, body, modes[c], self.t_s, self.ap_params, self._formation_ready()
+            )
+            return MAV_RESULTS[r]
+        if c == m.MAV_CMD_DO_SET_MODE:
+            mode = telemetry.MODES_BY_PX4.get((int(p[1]), int(p[2])))
+            if mode is None:
+                mode = telemetry.MODES_BY_PX4.get((int(p[1]), 0))
+            if mode is None:
+                return m.MAV_RESULT_DENIED  # a mode we do not fly: bad parameter
+            self.ap, r = ap_mod.set_mode(
+                self.ap, body, mode, self.t_s, self.ap_params, self._formation_ready()
+            )
+            return MAV_RESULTS[r]
+        if c in (m.MAV_CMD_SET_MESSAGE_INTERVAL, m.MAV_CMD_REQUEST_MESSAGE):
+            name = telemetry.MESSAGE_IDS.get(int(p[0])) if math.isfinite(p[0]) else None
+            if name is None:
+                return m.MAV_RESULT_UNSUPPORTED
+            if c == m.MAV_CMD_REQUEST_MESSAGE:
+                self.pending_once.add(name)
+                return m.MAV_RESULT_ACCEPTED
+            us = p[1]
+            if not math.isfinite(us):
+                return m.MAV_RESULT_DENIED
+            dt = self.params.rates.control_dt_s
+            if us == 0:
+                self.every[name] = max(1, round(telemetry.DEFAULT_INTERVALS_S[name] / dt))
+            elif us < 0:
+                self.every[name] = 0  # disabled
+            else:
+                self.every[name] = max(1, round(us * 1e-6 / dt))
+            return m.MAV_RESULT_ACCEPTED
+        return m.MAV_RESULT_UNSUPPORTED
+
+    def _setpoint(self, msg: Any) -> None:
+        mask = msg.type_mask
+        vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, msg.yaw)
+        if not all(math.isfinite(v) for v in vals):
+            return
+        pos = None if mask & 0b111 else frames.ned_to_enu((msg.x, msg.y, msg.z))
+        vel = None if mask & 0b111000 else frames.ned_to_enu((msg.vx, msg.vy, msg.vz))
+        yaw = None if mask & (1 << 10) else frames.heading_ned_to_yaw_enu(msg.yaw)
+        self.ap = ap_mod.offboard_setpoint(self.ap, OffboardSetpoint(pos, vel, yaw, self.t_s))
+
+    # --- one tick --------------------------------------------------------------
+    def _inputs(
+        self,
+        leader: LeaderState | None,
+        positions: dict[int, tuple[float, float, float]],
+        neighbour_agents: dict[int, AgentState],
+    ) -> FormationInputs | None:
+        fl = self.fleet_link
+        if fl is None or fl.scenario is None:
+            return None
+        scn = fl.scenario
+        offsets = scn.schedule.offsets_at(self.t_s)
+        i = self.vid - 1
+        neighbours = [
+            (w, neighbour_agents[j + 1], offsets[j])
+            for j, w in scn.topology.in_neighbours(i)
+            if j + 1 in neighbour_agents
+        ]
+        others = [positions[v] for v in sorted(positions) if v != self.vid]
+        return FormationInputs(
+            offsets[i], leader, scn.topology.leader_weights[i], neighbours, others
+        )
+
+    def _config(self) -> OnboardConfig:
+        fl = self.fleet_link
+        if fl is not None and fl.scenario is not None:
+            return onboard_config(fl.scenario, fl.method)
+        return OnboardConfig(self.params, _default_formation(), "proposed")
+
+    def step(self, inputs: FormationInputs | None) -> None:
+        """One control tick from t_s to t_s + dt."""
+        fl = self.fleet_link
+        obstacles = fl.obstacles() if fl is not None else ()
+        self.state, self.ap, info = vehicle_tick(
+            self.state, self.ap, self.t_s, inputs, obstacles, self._config(), self.ap_params
+        )
+        self.flags_since_sample |= (
+            int(info.avoiding)
+            | int(info.prohibited_vehicle) << 1
+            | int(info.prohibited_obstacle) << 2
+        )
+        self.tick += 1
+
+    def send_telemetry(self) -> None:
+        """The messages due at this tick (stamped with the simulated time t_s)."""
+        due = [n for n, k in self.every.items() if k and self.tick % k == 0]
+        due += sorted(self.pending_once - set(due))
+        self.pending_once.clear()
+        body = self.state.vehicle.body
+        out = [telemetry.build(n, self.ap, body, self.ctx, self.t_s) for n in due]
+        if self.tick % self.every.get("LOCAL_POSITION_NED", 2) == 0:
+            t_ms = round(self.t_s * 1000.0)
+            out.append(
+                m.MAVLink_named_value_int_message(t_ms, b"FORM_AVD", self.flags_since_sample)
+            )
+            dh = self.state.vehicle.position.dist_hat_mps2
+            out.append(m.MAVLink_debug_vect_message(b"DHAT", t_ms * 1000, *dh))
+            self.flags_since_sample = 0
+        for msg in out:
+            if msg is not None:
+                for link in self.links:
+                    link.send(msg)
+
+    def publish_state(self) -> None:
+        fl = self.fleet_link
+        if fl is None:
+            return
+        b, a = self.state.vehicle.body, self.state.agent
+        fl.publish_state(
+            payloads.VehicleState(
+                vid=self.vid,
+                t_s=self.t_s,
+                tick=self.tick,
+                agent_pos_enu_m=a.pos_enu_m,
+                agent_vel_enu_mps=a.vel_enu_mps,
+                pos_enu_m=b.pos_enu_m,
+                vel_enu_mps=b.vel_enu_mps,
+                q_wxyz=b.q_wxyz,
+                armed=self.ap.armed,
+                landed=b.landed,
+                mode=self.ap.mode.value,
+            )
+        )
+
+    # --- clocks ------------------------------------------------------------------
+    def _fds(self) -> list[int]:
+        return [link.fileno() for link in self.links]
+
+    def run_lockstep(self, should_stop: Callable[[], bool]) -> None:
+        fl = self.fleet_link
+        assert fl is not None, "lockstep needs a fleet link"
+        self.publish_state()
+        last_beat = last_state = -1e9
+        while not should_stop():
+            self.handle_mavlink()
+            fl.poll()
+            tick_msg = next((t for t in fl.ticks if t.tick == self.tick), None)
+            fl.ticks = [t for t in fl.ticks if t.tick > self.tick]
+            if tick_msg is None:
+                # between ticks the link stays alive on the wall clock: heartbeats
+                # (not part of the recorded stream) and, until the first tick, the
+                # initial state for late subscribers
+                now = self.clock()
+                if now - last_beat >= 1.0:
+                    beat = telemetry.heartbeat(self.ap)
+                    for link in self.links:
+                        link.send(beat)
+                    last_beat = now
+                if self.tick == 0 and now - last_state >= 0.1:
+                    self.publish_state()
+                    last_state = now
+                select.select(self._fds(), [], [], 0.0005)
+                continue
+            self.handle_mavlink()  # commands sent before this tick apply to it
+            leader = _leader(tick_msg.leader)
+            positions = {vid: pos for vid, pos, _ in tick_msg.agents}
+            agents = {vid: AgentState(pos, vel) for vid, pos, vel in tick_msg.agents}
+            self.send_telemetry()
+            self.step(self._inputs(leader, positions, agents))
+            self.publish_state()
+            fl.publish_done(self.tick - 1)
+
+    def run_realtime(
+        self, speed: float, should_stop: Callable[[], bool], duration_s: float = math.inf
+    ) -> None:
+        dt = self.params.rates.control_dt_s
+        t0 = self.clock()
+        self.max_lag_s = 0.0
+        while self.t_s < duration_s and not should_stop():
+            target = (self.clock() - t0) * speed
+            n = 0
+            while self.t_s + dt <= target + 1e-9 and n < 50:  # catch up, bounded per wake-up
+                self.max_lag_s = max(self.max_lag_s, target - self.t_s - dt)
+                self.handle_mavlink()
+                inputs = None
+                if self.fleet_link is not None:
+                    self.fleet_link.poll()
+                    inputs = self._realtime_inputs(self.fleet_link)
+                self.send_telemetry()
+                self.step(inputs)
+                if self.tick % 2 == 0:
+                    self.publish_state()
+                n += 1
+            wait = max(0.0, (self.t_s + dt - (self.clock() - t0) * speed) / speed)
+            if wait > 0:
+                select.select(self._fds(), [], [], min(wait, 0.05))
+
+    def _realtime_inputs(self, fl: FleetLink) -> FormationInputs | None:
+        leader = _leader(fl.leader) if fl.leader is not None else None
+        positions = dict(fl.proximity.positions) if fl.proximity is not None else {}
+        agents = {
+            j: AgentState(s.agent_pos_enu_m, s.agent_vel_enu_mps)
+            for j, s in fl.latest_neighbour.items()
+        }
+        return self._inputs(leader, positions, agents)
+
+    def close(self) -> None:
+        for link in self.links:
+            link.close()
+        if self.fleet_link is not None:
+            self.fleet_link.close()
+        if self.session is not None:
+            self.session.close()
+
+
+def _leader(ls: payloads.LeaderState) -> LeaderState:
+    return LeaderState(ls.pos_enu_m, ls.vel_enu_mps, ls.acc_enu_mps2)
+
+
+def _default_formation():
+    from vehicle_sim.formation import FormationGains
+
+    return FormationGains()
+
+
+def run_vehicle_cli(
+    vid: int,
+    plan: PortPlan,
+    fleet: str | None,
+    clock_mode: str,
+    speed: float,
+    home: frames.Home,
+    start_enu_m: tuple[float, float, float],
+) -> int:
+    stop = {"flag": False}
+
+    def on_signal(signum: int, frame: object) -> None:
+        stop["flag"] = True
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    proc = VehicleProcess(vid, plan, home, start_enu_m, fleet=fleet)
+    api = plan.vehicle_api_remote(vid)[1]
+    print(
+        f"vehicle {vid}: MAVLink 2 API link -> udp {plan.host}:{api} (MAVSDK: {plan.mavsdk_url(vid)}), "
+        f"ground-station link -> udp {plan.host}:{plan.gcs_port}"
+        + (f", zenoh {plan.zenoh_endpoint} fleet {fleet!r} ({clock_mode})" if fleet else ""),
+        flush=True,
+    )
+    try:
+        if clock_mode == "lockstep":
+            proc.run_lockstep(lambda: stop["flag"])
+        else:
+            proc.run_realtime(speed, lambda: stop["flag"])
+    finally:
+        proc.close()
+        rejected = dict(proc.fleet_link.rejected) if proc.fleet_link else {}
+        print(
+            f"vehicle {vid}: stopped at t = {proc.t_s:.2f} s; rejected payloads {rejected}; ignored MAVLink for "
+            f"other systems {proc.ignored_other_target}",
+            flush=True,
+        )
+    return 0
