@@ -34,7 +34,7 @@ from gcs.recorder import TelemetryRecorder
 from protocol import keys, payloads
 from protocol.mavlink import mavlink2
 from protocol.ports import PortPlan
-from protocol.session import open_session, router_config
+from protocol.session import WakingSubscriber, open_session, router_config
 from vehicle_sim.scenario import Scenario
 
 m = mavlink2
@@ -84,8 +84,8 @@ class GroundStation:
             )
             for ob in self.scenario.obstacles
         }
-        self.state_sub = self.session.declare_subscriber(keys.vehicle_state_any(f))
-        self.done_sub = self.session.declare_subscriber(keys.tick_done_any(f))
+        self.state_sub = WakingSubscriber(self.session, keys.vehicle_state_any(f))
+        self.done_sub = WakingSubscriber(self.session, keys.tick_done_any(f))
         self.rejected = 0
 
     # --- inputs ---------------------------------------------------------------
@@ -95,16 +95,16 @@ class GroundStation:
 
     def poll(self) -> None:
         self.hub.poll()
-        while (s := self.state_sub.try_recv()) is not None:
+        for data in self.state_sub.drain():
             try:
-                st = payloads.decode(s.payload.to_bytes(), payloads.VehicleState)
+                st = payloads.decode(data, payloads.VehicleState)
             except payloads.PayloadError:
                 self.rejected += 1
                 continue
             self.states.setdefault(st.vid, {})[st.tick] = st
-        while (s := self.done_sub.try_recv()) is not None:
+        for data in self.done_sub.drain():
             try:
-                d = payloads.decode(s.payload.to_bytes(), payloads.TickDone)
+                d = payloads.decode(data, payloads.TickDone)
             except payloads.PayloadError:
                 self.rejected += 1
                 continue
@@ -115,14 +115,17 @@ class GroundStation:
         while not ready():
             if self.clock() > deadline:
                 raise StationError(f"timed out after {timeout_s:.0f} s waiting for {what}")
-            select.select([self.hub.fileno()], [], [], 0.0005)
+            select.select(self._fds(), [], [], 0.05)
             self.poll()
+
+    def _fds(self) -> list[int]:
+        return [self.hub.fileno(), self.state_sub.fileno(), self.done_sub.fileno()]
 
     def _pause(self, seconds: float) -> None:
         """Keep the links serviced for a moment."""
         end = self.clock() + seconds
         while self.clock() < end:
-            select.select([self.hub.fileno()], [], [], 0.005)
+            select.select(self._fds(), [], [], 0.005)
             self.poll()
 
     # --- publishing -------------------------------------------------------------

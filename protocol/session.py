@@ -8,7 +8,10 @@ there is no daemon to install; vehicles are clients (`client_config`).
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import queue
 import time
 from collections.abc import Callable, Sequence
 
@@ -50,3 +53,47 @@ def open_session(
             if time.monotonic() > deadline or should_stop():
                 raise
             time.sleep(0.2)
+
+
+class WakingSubscriber:
+    """A zenoh subscriber whose arrivals also wake `select()`.
+
+    zenoh delivers on its own threads; the callback only appends the payload
+    bytes to a thread-safe queue and writes one byte to a pipe, so a
+    single-threaded loop can wait on MAVLink sockets and zenoh together, with
+    no polling interval in the way (this is what makes lockstep fast).
+    """
+
+    def __init__(self, session: zenoh.Session, key: str) -> None:
+        self._queue: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+        self._r, self._w = os.pipe()
+        os.set_blocking(self._r, False)
+        os.set_blocking(self._w, False)
+        self._sub = session.declare_subscriber(key, self._on_sample)
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        self._queue.put(sample.payload.to_bytes())
+        with contextlib.suppress(BlockingIOError, OSError):
+            os.write(self._w, b"\0")
+
+    def fileno(self) -> int:
+        return self._r
+
+    def drain(self) -> list[bytes]:
+        """Everything that arrived since the last call, oldest first."""
+        with contextlib.suppress(BlockingIOError, OSError):
+            while os.read(self._r, 4096):
+                pass
+        out = []
+        while True:
+            try:
+                out.append(self._queue.get_nowait())
+            except queue.Empty:
+                return out
+
+    def undeclare(self) -> None:
+        with contextlib.suppress(Exception):
+            self._sub.undeclare()
+        for fd in (self._r, self._w):
+            with contextlib.suppress(OSError):
+                os.close(fd)

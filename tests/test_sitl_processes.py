@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -78,16 +79,17 @@ def test_vehicle_alone_is_seen_armed_and_taken_off_by_plain_pymavlink():
     assert proc.returncode == 0
 
 
-@pytest.mark.slow
-def test_lockstep_launch_reproduces_the_in_process_run(tmp_path):
-    duration = 20.0
+def _short_scenario(tmp_path: Path, duration_s: float) -> Path:
     src = (ROOT / "vehicle_sim" / "scenarios" / "paper-dynamic.toml").read_text()
-    src = src.replace("duration_s = 100.0", f"duration_s = {duration}")
+    src = src.replace("duration_s = 100.0", f"duration_s = {duration_s}")
     src = src.replace('mesh = "', f'mesh = "{ROOT}/vehicle_sim/meshes/')
-    scn_path = tmp_path / "short-dynamic.toml"
-    scn_path.write_text(src)
+    path = tmp_path / f"dynamic-{duration_s:.0f}s.toml"
+    path.write_text(src)
+    return path
+
+
+def _launch(scn_path: Path, out: Path) -> None:
     offset = free_port_offset(4)
-    out = tmp_path / "launch"
     proc = subprocess.run(
         [
             *CLI,
@@ -106,6 +108,13 @@ def test_lockstep_launch_reproduces_the_in_process_run(tmp_path):
         timeout=300,
     )
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+
+
+@pytest.mark.slow
+def test_lockstep_launch_reproduces_the_in_process_run_and_itself(tmp_path):
+    scn_path = _short_scenario(tmp_path, 20.0)
+    out = tmp_path / "launch"
+    _launch(scn_path, out)
     multi = np.load(out / "trajectory.npz")
     scn = load_scenario(str(scn_path))
     ref = simulate(scn, "proposed").as_arrays(scn)
@@ -133,3 +142,76 @@ def test_lockstep_launch_reproduces_the_in_process_run(tmp_path):
             assert msg.get_srcSystem() == i
             kinds.add(msg.get_type())
         assert {"HEARTBEAT", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT"} <= kinds
+
+    # a second launch gives identical files (apart from the wall-clock figures)
+    again = tmp_path / "again"
+    _launch(scn_path, again)
+    second = np.load(again / "trajectory.npz")
+    assert sorted(second.files) == sorted(multi.files)
+    for key in multi.files:
+        assert np.array_equal(multi[key], second[key], equal_nan=multi[key].dtype.kind == "f"), key
+    m2 = json.loads((again / "metrics.json").read_text())
+    wall = {"wall_time_s", "real_time_factor"}
+    assert {k: v for k, v in metrics.items() if k not in wall} == {
+        k: v for k, v in m2.items() if k not in wall
+    }
+
+
+def _processes_with(marker: str) -> list[int]:
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if marker in cmd and state != "Z":
+            pids.append(int(entry.name))
+    return pids
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_killing_the_launcher_leaves_no_child_process(tmp_path, signum):
+    scn_path = _short_scenario(tmp_path, 100.0)
+    offset = free_port_offset(4)
+    marker = f"--port-offset {offset} "
+    proc = subprocess.Popen(
+        [
+            *CLI,
+            "launch",
+            str(scn_path),
+            "--out",
+            str(tmp_path / "run"),
+            "--port-offset",
+            str(offset),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 60
+    while len(_processes_with(marker)) < 5 and time.monotonic() < deadline:  # gcs + 4 vehicles
+        time.sleep(0.2)
+    assert len(_processes_with(marker)) >= 5
+    time.sleep(3.0)  # well into the run
+    t0 = time.monotonic()
+    os.kill(proc.pid, signum)
+    proc.wait(timeout=15)
+    stopped_s = time.monotonic() - t0
+    assert proc.returncode == (130 if signum == signal.SIGINT else 0)
+    assert stopped_s < 6.0
+    leftover = _processes_with(marker)
+    assert leftover == [], f"left behind: {leftover}"
+    # and the ports are free again
+    plan = PortPlan(offset)
+    import socket
+
+    for i in range(1, 5):
+        for host, port in (plan.vehicle_api_local(i), plan.vehicle_gcs_local(i)):
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s_:
+                s_.bind((host, port))

@@ -14,7 +14,6 @@ per key and dropped, and the last good value is kept.
 
 from __future__ import annotations
 
-import contextlib
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -23,6 +22,7 @@ import numpy as np
 import zenoh
 
 from protocol import keys, payloads
+from protocol.session import WakingSubscriber
 from vehicle_sim.obstacles import Obstacle, ObstacleMotion
 from vehicle_sim.scenario import Scenario, ScenarioError, load_scenario_text
 
@@ -42,15 +42,15 @@ class FleetLink:
         self.neighbour_states: dict[int, dict[int, payloads.VehicleState]] = defaultdict(dict)
         self.latest_neighbour: dict[int, payloads.VehicleState] = {}
         self.ticks: list[payloads.ClockTick] = []
-        self._subs: dict[str, Any] = {
-            "config": session.declare_subscriber(keys.scenario_config(fleet)),
-            "mesh": session.declare_subscriber(keys.obstacle_mesh_any(fleet)),
-            "poses": session.declare_subscriber(keys.obstacle_poses(fleet)),
-            "tick": session.declare_subscriber(keys.clock_tick(fleet)),
-            "leader": session.declare_subscriber(keys.leader_state(fleet)),
-            "proximity": session.declare_subscriber(keys.proximity(fleet)),
+        self._subs: dict[str, WakingSubscriber] = {
+            "config": WakingSubscriber(session, keys.scenario_config(fleet)),
+            "mesh": WakingSubscriber(session, keys.obstacle_mesh_any(fleet)),
+            "poses": WakingSubscriber(session, keys.obstacle_poses(fleet)),
+            "tick": WakingSubscriber(session, keys.clock_tick(fleet)),
+            "leader": WakingSubscriber(session, keys.leader_state(fleet)),
+            "proximity": WakingSubscriber(session, keys.proximity(fleet)),
         }
-        self._neighbour_subs: dict[int, Any] = {}
+        self._neighbour_subs: dict[int, WakingSubscriber] = {}
         block = zenoh.CongestionControl.BLOCK  # lockstep must not lose a message
         self._state_pub = session.declare_publisher(
             keys.vehicle_state(fleet, vid), congestion_control=block
@@ -60,16 +60,18 @@ class FleetLink:
         )
 
     # --- receiving ---------------------------------------------------------
-    def _drain(self, name: str, sub: Any, type_: type[Any]) -> list[Any]:
+    def _drain(self, name: str, sub: WakingSubscriber, type_: type[Any]) -> list[Any]:
         out: list[Any] = []
-        while True:
-            sample = sub.try_recv()
-            if sample is None:
-                return out
+        for data in sub.drain():
             try:
-                out.append(payloads.decode(sample.payload.to_bytes(), type_))
+                out.append(payloads.decode(data, type_))
             except payloads.PayloadError:
                 self.rejected[name] += 1
+        return out
+
+    def fds(self) -> list[int]:
+        """File descriptors that become readable when something arrives."""
+        return [s.fileno() for s in (*self._subs.values(), *self._neighbour_subs.values())]
 
     def poll(self) -> None:
         """Take in everything that arrived since the last call (non-blocking)."""
@@ -115,9 +117,7 @@ class FleetLink:
             if j not in wanted:
                 self._neighbour_subs.pop(j).undeclare()
         for j in sorted(wanted - set(self._neighbour_subs)):
-            self._neighbour_subs[j] = self.session.declare_subscriber(
-                keys.vehicle_state(self.fleet, j)
-            )
+            self._neighbour_subs[j] = WakingSubscriber(self.session, keys.vehicle_state(self.fleet, j))
 
     def ready(self) -> bool:
         """Scenario and every obstacle it names (mesh and motion) received."""
@@ -160,5 +160,4 @@ class FleetLink:
 
     def close(self) -> None:
         for sub in [*self._subs.values(), *self._neighbour_subs.values()]:
-            with contextlib.suppress(Exception):
-                sub.undeclare()
+            sub.undeclare()

@@ -281,7 +281,8 @@ class VehicleProcess:
 
     # --- clocks ------------------------------------------------------------------
     def _fds(self) -> list[int]:
-        return [link.fileno() for link in self.links]
+        fl = self.fleet_link
+        return [link.fileno() for link in self.links] + (fl.fds() if fl is not None else [])
 
     def run_lockstep(self, should_stop: Callable[[], bool]) -> None:
         fl = self.fleet_link
@@ -306,7 +307,7 @@ class VehicleProcess:
                 if self.tick == 0 and now - last_state >= 0.1:
                     self.publish_state()
                     last_state = now
-                select.select(self._fds(), [], [], 0.0005)
+                select.select(self._fds(), [], [], 0.1)
                 continue
             self.handle_mavlink()  # commands sent before this tick apply to it
             leader = _leader(tick_msg.leader)
