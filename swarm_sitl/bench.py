@@ -100,3 +100,78 @@ def bench_core(quick: bool = False, console: Console | None = None) -> dict[str,
         "nearest-point query < 20 us at 50,000 faces."
     )
     return results
+
+
+def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str, object]:
+    """Lockstep paper-dynamic with real processes beside the in-process run.
+
+    The real-time part (largest swarm that holds real time) needs the real-time
+    ground station, which is not built yet; this prints what is measured now.
+    """
+    import json
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    from protocol.ports import free_port_offset
+
+    con = console or Console()
+    con.print(f"[bold]swarm-sitl bench sitl[/] on {machine_description()}")
+    scn = load_scenario("paper-dynamic")
+    duration = 20.0 if quick else scn.duration_s
+    t0 = time.perf_counter()
+    simulate(scn, "proposed", duration_s=duration)
+    in_process_s = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory() as tmp:
+        text = scn.source.read_text().replace(
+            f"duration_s = {scn.duration_s}", f"duration_s = {duration}"
+        )
+        mesh_dir = scn.source.parent.parent / "meshes"
+        text = text.replace('mesh = "', f'mesh = "{mesh_dir}/')
+        path = Path(tmp) / "bench.toml"
+        path.write_text(text)
+        out = Path(tmp) / "out"
+        cmd = [
+            sys.executable,
+            "-m",
+            "swarm_sitl.cli",
+            "launch",
+            str(path),
+            "--clock",
+            "lockstep",
+            "--out",
+            str(out),
+            "--port-offset",
+            str(free_port_offset(scn.n_vehicles)),
+        ]
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True)
+        launch_s = time.perf_counter() - t0
+        metrics = json.loads((out / "metrics.json").read_text())
+    table = Table(title=f"paper-dynamic, {scn.n_vehicles} vehicles, {duration:.0f} s simulated")
+    for col in ("run", "wall s", "x real time"):
+        table.add_column(col, justify="right")
+    table.add_row(
+        "in-process (swarm-sitl run)", f"{in_process_s:.2f}", f"{duration / in_process_s:.1f}"
+    )
+    table.add_row(
+        "lockstep, 5 processes, ground-station loop",
+        f"{metrics['wall_time_s']:.2f}",
+        f"{duration / metrics['wall_time_s']:.1f}",
+    )
+    table.add_row(
+        "lockstep, whole launch incl. start-up, landing, plots",
+        f"{launch_s:.2f}",
+        f"{duration / launch_s:.1f}",
+    )
+    con.print(table)
+    con.print(
+        "Targets (issue 3): lockstep >= 5x real time with 4 vehicles; >= 32 vehicles in real time "
+        "(real-time ground station not built yet)."
+    )
+    return {
+        "in_process_s": in_process_s,
+        "lockstep_loop_s": metrics["wall_time_s"],
+        "launch_s": launch_s,
+    }

@@ -74,6 +74,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "core":
         bench_core(quick=args.quick)
         return 0
+    if args.what == "sitl":
+        from swarm_sitl.bench import bench_sitl
+
+        bench_sitl(quick=args.quick)
+        return 0
     print(f"unknown benchmark {args.what!r}", file=sys.stderr)
     return EXIT_BAD_INPUT
 
@@ -180,7 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(func=_cmd_compare)
 
     b = sub.add_parser("bench", help="benchmarks that print figures for this machine")
-    b.add_argument("what", choices=("core",))
+    b.add_argument("what", choices=("core", "sitl"))
     b.add_argument("--quick", action="store_true", help="shorter runs (for CI smoke)")
     b.set_defaults(func=_cmd_bench)
 

@@ -117,7 +117,9 @@ class FleetLink:
             if j not in wanted:
                 self._neighbour_subs.pop(j).undeclare()
         for j in sorted(wanted - set(self._neighbour_subs)):
-            self._neighbour_subs[j] = WakingSubscriber(self.session, keys.vehicle_state(self.fleet, j))
+            self._neighbour_subs[j] = WakingSubscriber(
+                self.session, keys.vehicle_state(self.fleet, j)
+            )
 
     def ready(self) -> bool:
         """Scenario and every obstacle it names (mesh and motion) received."""
