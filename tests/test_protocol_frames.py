@@ -222,7 +222,8 @@ def test_geodetic_enu_round_trip(home: Home, dlat: float, dlon: float, alt: floa
     back = enu_to_geodetic(home, geodetic_to_enu(home, lat, lon, alt))
     assert back[0] == pytest.approx(lat, abs=1e-10)
     assert back[2] == pytest.approx(alt, abs=1e-6)
-    assert abs((back[1] - lon + 180.0) % 360.0 - 180.0) < 1e-10 / max(math.cos(lat * DEG), 1e-3)
+    if abs(lat) < 89.999:  # at a pole every longitude is the same point
+        assert abs((back[1] - lon + 180.0) % 360.0 - 180.0) < 1e-10 / max(math.cos(lat * DEG), 1e-3)
 
 
 def test_round_trip_at_the_poles_and_the_date_line() -> None:
