@@ -215,3 +215,47 @@ def test_killing_the_launcher_leaves_no_child_process(tmp_path, signum):
         for host, port in (plan.vehicle_api_local(i), plan.vehicle_gcs_local(i)):
             with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s_:
                 s_.bind((host, port))
+
+
+def test_vehicle_ignores_garbage_and_commands_for_other_systems():
+    offset = free_port_offset(1)
+    plan = PortPlan(offset)
+    api = plan.vehicle_api_remote(1)[1]
+    conn = mavutil.mavlink_connection(
+        f"udpin:127.0.0.1:{api}", source_system=200, source_component=190
+    )
+    proc = subprocess.Popen([*CLI, "vehicle", "--id", "1", "--port-offset", str(offset)], cwd=ROOT)
+    try:
+        _wait_msg(conn, "HEARTBEAT", 20.0)
+        import random
+        import socket
+
+        rng = random.Random(7)
+        target = plan.vehicle_api_local(1)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for _ in range(2000):
+                s.sendto(bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 300))), target)
+            # a valid frame with a corrupted checksum
+            frame = bytearray(
+                conn.mav.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0).pack(conn.mav)
+            )
+            frame[-1] ^= 0xFF
+            s.sendto(bytes(frame), target)
+        m = mavutil.mavlink
+        conn.mav.command_long_send(
+            2, 1, m.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0
+        )  # for system 2
+        time.sleep(1.0)
+        hb = _wait_msg(conn, "HEARTBEAT", 5.0)
+        assert (
+            not hb.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED
+        )  # not armed by garbage or by others' commands
+        assert proc.poll() is None  # still running
+        assert (
+            _command(conn, 1, m.MAV_CMD_COMPONENT_ARM_DISARM, 1) == m.MAV_RESULT_ACCEPTED
+        )  # still answers
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+        conn.close()
+    assert proc.returncode == 0

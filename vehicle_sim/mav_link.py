@@ -13,6 +13,9 @@ from typing import Any
 
 from protocol.mavlink import mavlink2
 
+MAX_PEERS = 4
+"""Learned reply addresses kept per link (a flood from many ports cannot grow it)."""
+
 
 class UdpMavLink:
     def __init__(
@@ -23,7 +26,8 @@ class UdpMavLink:
         self.sock.bind(local)
         self.sock.setblocking(False)
         self.remote = remote
-        self.peers: set[tuple[str, int]] = {remote}
+        # the configured remote plus the few addresses that talked to us last
+        self.peers: list[tuple[str, int]] = [remote]
         self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self.mav.robust_parsing = True
         self.bad_datagrams = 0
@@ -60,7 +64,9 @@ class UdpMavLink:
             if len(good) != len(msgs) or not good:
                 self.bad_datagrams += 1
             if good and addr not in self.peers:
-                self.peers.add(addr)
+                self.peers.append(addr)
+                if len(self.peers) > MAX_PEERS + 1:
+                    del self.peers[1]  # forget the oldest learned peer, keep the remote
             out.extend((m, addr) for m in good)
 
     def close(self) -> None:
