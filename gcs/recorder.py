@@ -37,10 +37,21 @@ class TelemetryRecorder:
     avoid: dict[int, dict[int, int]] = field(default_factory=lambda: defaultdict(dict))
     dhat: dict[int, dict[int, tuple[float, ...]]] = field(default_factory=lambda: defaultdict(dict))
     counts: dict[str, int] = field(default_factory=lambda: defaultdict(int))
+    reports: dict[int, dict[str, float]] = field(default_factory=lambda: defaultdict(dict))
+    """Latest NAMED_VALUE_FLOAT of each name per vehicle (e.g. latency figures)."""
 
-    def add(self, vid: int, msg: Any) -> None:
+    def add(self, vid: int, msg: Any, arrival_ms: int | None = None) -> None:
+        """Take in one message. In lockstep samples are keyed by the vehicle's
+        simulated `time_boot_ms`; in real time by the mission time at arrival
+        (`arrival_ms`), as a ground station sees them."""
         kind = msg.get_type()
         self.counts[kind] += 1
+        if kind == "NAMED_VALUE_FLOAT":
+            self.reports[vid][_name(msg.name)] = float(msg.value)
+            return
+        if arrival_ms is not None:
+            self._add_at(vid, msg, kind, arrival_ms)
+            return
         if kind == "LOCAL_POSITION_NED":
             ms = int(msg.time_boot_ms)
             self.pos[vid][ms] = frames.ned_to_enu((msg.x, msg.y, msg.z))
@@ -53,6 +64,32 @@ class TelemetryRecorder:
             self.avoid[vid][int(msg.time_boot_ms)] = int(msg.value)
         elif kind == "DEBUG_VECT" and _name(msg.name) == DHAT_NAME:
             self.dhat[vid][int(msg.time_usec // 1000)] = (msg.x, msg.y, msg.z)
+
+    def _add_at(self, vid: int, msg: Any, kind: str, ms: int) -> None:
+        if kind == "LOCAL_POSITION_NED":
+            self.pos[vid][ms] = frames.ned_to_enu((msg.x, msg.y, msg.z))
+            self.vel[vid][ms] = frames.ned_to_enu((msg.vx, msg.vy, msg.vz))
+        elif kind == "ATTITUDE_QUATERNION":
+            self.quat[vid][ms] = frames.q_ned_frd_to_enu_flu((msg.q1, msg.q2, msg.q3, msg.q4))
+        elif kind == "NAMED_VALUE_INT" and _name(msg.name) == AVOID_NAME:
+            self.avoid[vid][ms] = self.avoid[vid].get(ms, 0) | int(msg.value)
+        elif kind == "DEBUG_VECT" and _name(msg.name) == DHAT_NAME:
+            self.dhat[vid][ms] = (msg.x, msg.y, msg.z)
+
+    def resample(self, period_ms: int, until_ms: int) -> None:
+        """Real time: put every vehicle's samples on one grid (the latest sample at
+        or before each grid time; avoidance flags merged over the grid step), so
+        the arrays line up like a lockstep run's."""
+        grid = list(range(0, until_ms + 1, period_ms))
+        for store in (self.pos, self.vel, self.quat, self.dhat):
+            for vid, samples in store.items():
+                store[vid] = _hold(samples, grid)
+        for vid, flags in self.avoid.items():
+            merged: dict[int, int] = {}
+            for ms, value in flags.items():
+                slot = min(grid[-1], -(-ms // period_ms) * period_ms)  # next grid time
+                merged[slot] = merged.get(slot, 0) | value
+            self.avoid[vid] = merged
 
     def sample_times_ms(self, until_ms: int | None = None) -> list[int]:
         """Times at which every vehicle reported its position (up to until_ms)."""
@@ -114,6 +151,18 @@ class TelemetryRecorder:
             out[f"obstacle_{k}_vertices_m"] = np.asarray(ob.vertices_m, dtype=float)
             out[f"obstacle_{k}_faces"] = np.asarray(ob.faces, dtype=np.int64)
         return out
+
+
+def _hold(samples: dict[int, Any], grid: list[int]) -> dict[int, Any]:
+    times = sorted(samples)
+    out: dict[int, Any] = {}
+    k = -1
+    for g in grid:
+        while k + 1 < len(times) and times[k + 1] <= g:
+            k += 1
+        if k >= 0:
+            out[g] = samples[times[k]]
+    return out
 
 
 def _name(raw: Any) -> str:

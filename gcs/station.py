@@ -87,13 +87,29 @@ class GroundStation:
         self.state_sub = WakingSubscriber(self.session, keys.vehicle_state_any(f))
         self.done_sub = WakingSubscriber(self.session, keys.tick_done_any(f))
         self.rejected = 0
+        self.mission_t0: float | None = None
+        """Real time: CLOCK_MONOTONIC at mission time 0 (None in lockstep)."""
+        self.speed = 1.0
+        self._next_leader_s = 0.0
+        self.leader_period_s = 0.02  # 50 Hz
 
     # --- inputs ---------------------------------------------------------------
     def _on_mavlink(self, sysid: int, msg: Any) -> None:
-        if 1 <= sysid <= self.scenario.n_vehicles:
-            self.recorder.add(sysid, msg)
+        if not 1 <= sysid <= self.scenario.n_vehicles:
+            return
+        if self.mission_t0 is None:
+            self.recorder.add(sysid, msg)  # lockstep: stamped with simulated time
+        else:
+            arrival_ms = max(0, round(self.mission_time_s() * 1000.0))
+            self.recorder.add(sysid, msg, arrival_ms)
+
+    def mission_time_s(self) -> float:
+        assert self.mission_t0 is not None
+        return (self.clock() - self.mission_t0) * self.speed
 
     def poll(self) -> None:
+        if self.mission_t0 is not None:
+            self._publish_leader_if_due()
         self.hub.poll()
         for data in self.state_sub.drain():
             try:
@@ -247,12 +263,89 @@ class GroundStation:
             k += 1
         self.landed = not any(v.armed for v in self.hub.vehicles.values())
 
+    def _publish_leader_if_due(self) -> None:
+        t = self.mission_time_s()
+        if t < self._next_leader_s:
+            return
+        self._next_leader_s = (int(t / self.leader_period_s) + 1) * self.leader_period_s
+        ls = self.scenario.leader.at(t)
+        self.pubs["leader"].put(
+            payloads.encode(
+                payloads.LeaderState(
+                    t_s=t,
+                    pos_enu_m=ls.pos_enu_m,
+                    vel_enu_mps=ls.vel_enu_mps,
+                    acc_enu_mps2=ls.acc_enu_mps2,
+                    sent_mono_s=time.monotonic(),
+                )
+            )
+        )
+        latest = {v: max(ticks.items())[1] for v, ticks in self.states.items() if ticks}
+        positions = tuple((v, latest[v].agent_pos_enu_m) for v in sorted(latest))
+        self.pubs["proximity"].put(payloads.encode(payloads.Proximity(t_s=t, positions=positions)))
+
+    def run_realtime(
+        self, speed: float = 1.0, progress: Callable[[float], None] | None = None
+    ) -> None:
+        """Real time: the mission clock runs on the wall clock (scaled by speed);
+        the leader and the proximity feed go out at 50 Hz of mission time."""
+        scn = self.scenario
+        n = scn.n_vehicles
+        self.log(
+            f"gcs: waiting for {n} vehicles on udp {self.plan.gcs_port} and zenoh {self.plan.zenoh_endpoint}"
+        )
+        self._wait(
+            lambda: all(v in self.hub.vehicles for v in range(1, n + 1)), 60.0, "vehicle heartbeats"
+        )
+        self._wait(
+            lambda: all(self.states.get(v) for v in range(1, n + 1)),
+            60.0,
+            "vehicle states on zenoh",
+        )
+        # keep only the latest state per vehicle from here on
+        self.speed = speed
+        self.mission_t0 = self.clock()
+        self.wall_t0 = time.monotonic()
+        self.publish_world()
+        self.command_all(m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm")
+        main, sub = MISSION_MODE
+        self.command_all(
+            m.MAV_CMD_DO_SET_MODE,
+            (float(m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)),
+            "formation start (Mission mode)",
+        )
+        self.log(
+            f"gcs: {n} vehicles armed in formation mode; real time x{speed:g} for {scn.duration_s:.0f} s"
+        )
+        next_progress = 0.0
+        while self.mission_time_s() < scn.duration_s:
+            select.select(self._fds(), [], [], 0.005)
+            self.poll()
+            for v in self.states.values():  # memory stays flat
+                if len(v) > 4:
+                    for k in sorted(v)[:-2]:
+                        del v[k]
+            if progress is not None and self.mission_time_s() >= next_progress:
+                progress(self.mission_time_s())
+                next_progress += 1.0
+        self.recorded_until_ms = round(scn.duration_s * 1000.0)
+        self.realtime_wall_s = time.monotonic() - self.wall_t0
+        self.command_all(m.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, math.nan), "land")
+        deadline = self.clock() + LANDING_TIMEOUT_S / speed
+        while any(v.armed for v in self.hub.vehicles.values()) and self.clock() < deadline:
+            select.select(self._fds(), [], [], 0.02)
+            self.poll()
+        self.landed = not any(v.armed for v in self.hub.vehicles.values())
+
     def write_results(self, wall_time_s: float) -> dict[str, Any]:
         """metrics.json, trajectory.npz, plots and report.md from the telemetry."""
         from swarm_sitl.metrics import compute_metrics
         from swarm_sitl.runner import metric_params, write_outputs
 
-        traj = self.recorder.arrays(self.scenario, getattr(self, "recorded_until_ms", None))
+        until = getattr(self, "recorded_until_ms", None)
+        if self.mission_t0 is not None and until is not None:
+            self.recorder.resample(round(self.leader_period_s * 1000), until)
+        traj = self.recorder.arrays(self.scenario, until)
         traj["safety_distance_m"] = np.asarray(0.7)
         metrics: dict[str, Any] = {
             "scenario": self.scenario.name,
@@ -265,6 +358,16 @@ class GroundStation:
             metrics["sim_time_s"] / wall_time_s if wall_time_s > 0 else math.inf
         )
         metrics["rejected_payloads"] = self.rejected
+        metrics["clock"] = "lockstep" if self.mission_t0 is None else f"realtime x{self.speed:g}"
+        if self.mission_t0 is not None:
+            reports = self.recorder.reports
+            vals = [r for r in reports.values() if "LDR_P50" in r]
+            metrics["leader_latency_p50_ms"] = max((r["LDR_P50"] for r in vals), default=math.nan)
+            metrics["leader_latency_p99_ms"] = max((r["LDR_P99"] for r in vals), default=math.nan)
+            metrics["max_clock_lag_ms"] = max(
+                (r.get("LAG_MAX", math.nan) for r in vals), default=math.nan
+            )
+            metrics["real_time_factor"] = self.scenario.duration_s / self.realtime_wall_s
         metrics["bad_mavlink_datagrams"] = self.hub.bad_datagrams
         if self.out_dir is not None:
             write_outputs(self.out_dir, self.scenario, self.method, traj, metrics)

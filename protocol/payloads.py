@@ -172,16 +172,20 @@ class _Payload(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=
 
 
 class LeaderState(_Payload, frozen=True, kw_only=True):
-    """The virtual leader at simulated time `t_s` (ENU)."""
+    """The virtual leader at simulated time `t_s` (ENU). `sent_mono_s`: the
+    sender's CLOCK_MONOTONIC at publication (0 = not stamped), from which a
+    receiver on the same host measures the latency."""
 
     t_s: float
     pos_enu_m: Vec3
     vel_enu_mps: Vec3
     acc_enu_mps2: Vec3
+    sent_mono_s: float = 0.0
 
     def __post_init__(self) -> None:
         _check_schema("LeaderState", self.schema)
         _set(self, "t_s", _real("LeaderState.t_s", self.t_s))
+        _set(self, "sent_mono_s", _real("LeaderState.sent_mono_s", self.sent_mono_s))
         for f in ("pos_enu_m", "vel_enu_mps", "acc_enu_mps2"):
             _set(self, f, _vec3(f"LeaderState.{f}", getattr(self, f)))
 

@@ -65,14 +65,14 @@ class WakingSubscriber:
     """
 
     def __init__(self, session: zenoh.Session, key: str) -> None:
-        self._queue: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+        self._queue: queue.SimpleQueue[tuple[float, bytes]] = queue.SimpleQueue()
         self._r, self._w = os.pipe()
         os.set_blocking(self._r, False)
         os.set_blocking(self._w, False)
         self._sub = session.declare_subscriber(key, self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        self._queue.put(sample.payload.to_bytes())
+        self._queue.put((time.monotonic(), sample.payload.to_bytes()))
         with contextlib.suppress(BlockingIOError, OSError):
             os.write(self._w, b"\0")
 
@@ -81,6 +81,10 @@ class WakingSubscriber:
 
     def drain(self) -> list[bytes]:
         """Everything that arrived since the last call, oldest first."""
+        return [data for _, data in self.drain_stamped()]
+
+    def drain_stamped(self) -> list[tuple[float, bytes]]:
+        """The same with the CLOCK_MONOTONIC time each sample arrived."""
         with contextlib.suppress(BlockingIOError, OSError):
             while os.read(self._r, 4096):
                 pass

@@ -112,16 +112,17 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
     from protocol.ports import PortPlan
     from vehicle_sim.scenario import load_scenario
 
-    if args.clock != "lockstep":
-        print("swarm-sitl gcs: only --clock lockstep is implemented so far", file=sys.stderr)
-        return EXIT_BAD_INPUT
     scn = load_scenario(args.scenario)
     out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-gcs"
     fleet = args.fleet or f"fleet{args.port_offset}"
     gs = GroundStation(scn, args.method, PortPlan(args.port_offset), fleet, out)
     t0 = time.perf_counter()
     try:
-        gs.run_lockstep(progress=lambda t: print(f"gcs: t = {t:5.1f} s", flush=True))
+        show = lambda t: print(f"gcs: t = {t:5.1f} s", flush=True)  # noqa: E731
+        if args.clock == "lockstep":
+            gs.run_lockstep(progress=show)
+        else:
+            gs.run_realtime(args.speed, progress=show)
         m = gs.write_results(time.perf_counter() - t0)
     except StationError as exc:
         print(f"swarm-sitl gcs: error: {exc}", file=sys.stderr)
@@ -133,6 +134,13 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
         f"min separation {m['min_separation_m']:.3f} m, wall {m['wall_time_s']:.1f} s)",
         flush=True,
     )
+    if args.clock == "realtime":
+        print(
+            f"gcs: real-time factor {m['real_time_factor']:.4f}; leader-to-vehicle zenoh latency "
+            f"p50 {m['leader_latency_p50_ms']:.2f} ms, p99 {m['leader_latency_p99_ms']:.2f} ms "
+            f"(worst vehicle); worst vehicle clock lag {m['max_clock_lag_ms']:.1f} ms",
+            flush=True,
+        )
     return 0
 
 

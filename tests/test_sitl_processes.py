@@ -259,3 +259,43 @@ def test_vehicle_ignores_garbage_and_commands_for_other_systems():
         proc.wait(timeout=10)
         conn.close()
     assert proc.returncode == 0
+
+
+@pytest.mark.slow
+def test_realtime_launch_holds_the_formation_and_reports_its_timing(tmp_path):
+    scn_path = _short_scenario(tmp_path, 20.0)
+    out = tmp_path / "rt"
+    offset = free_port_offset(4)
+    proc = subprocess.run(
+        [
+            *CLI,
+            "launch",
+            str(scn_path),
+            "--clock",
+            "realtime",
+            "--out",
+            str(out),
+            "--port-offset",
+            str(offset),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert "leader-to-vehicle zenoh latency" in proc.stdout  # the figures are printed
+    m = json.loads((out / "metrics.json").read_text())
+    for key in (
+        "real_time_factor",
+        "leader_latency_p50_ms",
+        "leader_latency_p99_ms",
+        "max_clock_lag_ms",
+    ):
+        assert isinstance(m[key], float) and math.isfinite(m[key]) and m[key] >= 0.0, key
+    assert m["leader_latency_p50_ms"] <= m["leader_latency_p99_ms"]
+    # the formation holds: assembled, no contact, separation kept, bounded tracking error
+    assert m["collisions"] == 0 and m["min_separation_m"] > 0.7
+    assert math.isfinite(m["assembled_time_s"]) and m["max_tracking_error_m"] < 1.5
+    traj = np.load(out / "trajectory.npz")
+    assert np.allclose(np.diff(traj["t"]), 0.02) and traj["t"][-1] == pytest.approx(20.0)

@@ -38,6 +38,8 @@ class FleetLink:
         self.poses: payloads.ObstaclePoses | None = None
         self._obstacles: tuple[Obstacle, ...] | None = None
         self.leader: payloads.LeaderState | None = None
+        self.leader_arrivals: list[tuple[float, payloads.LeaderState]] = []
+        """Leader messages since the owner last cleared the list (latency, clock)."""
         self.proximity: payloads.Proximity | None = None
         self.neighbour_states: dict[int, dict[int, payloads.VehicleState]] = defaultdict(dict)
         self.latest_neighbour: dict[int, payloads.VehicleState] = {}
@@ -96,8 +98,14 @@ class FleetLink:
             self.poses = poses
             self._obstacles = None
         self.ticks.extend(self._drain("tick", self._subs["tick"], payloads.ClockTick))
-        for ls in self._drain("leader", self._subs["leader"], payloads.LeaderState):
+        for arrived_mono_s, data in self._subs["leader"].drain_stamped():
+            try:
+                ls = payloads.decode(data, payloads.LeaderState)
+            except payloads.PayloadError:
+                self.rejected["leader"] += 1
+                continue
             self.leader = ls
+            self.leader_arrivals.append((arrived_mono_s, ls))
         for px in self._drain("proximity", self._subs["proximity"], payloads.Proximity):
             self.proximity = px
         for j, sub in self._neighbour_subs.items():

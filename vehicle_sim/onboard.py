@@ -131,6 +131,7 @@ def vehicle_tick(
     obstacles: Sequence[Obstacle],
     cfg: OnboardConfig,
     ap_params: AutopilotParams,
+    world_t_s: float | None = None,
 ) -> tuple[OnboardState, AutopilotState, TickInfo]:
     """One control period of one vehicle with its autopilot: the single code path
     of the in-process runner and the vehicle process.
@@ -138,13 +139,19 @@ def vehicle_tick(
     In formation mode the formation law drives the reference agent; in every
     other mode the autopilot's carrot drives the tracker and the agent is kept
     on the vehicle, so formation flight starts from where the vehicle is.
+
+    `t_s` is the vehicle's own clock (mode timers); `world_t_s` the mission time
+    at which obstacles and disturbances are evaluated. They are the same in the
+    in-process and lockstep runs; in real time a vehicle estimates the mission
+    time from the leader messages it receives.
     """
+    world = t_s if world_t_s is None else world_t_s
     body = st.vehicle.body
     ap = autopilot.update(ap, body, t_s, cfg.vehicle.rates.control_dt_s, ap_params)
     if ap.mode == Mode.FORMATION and inputs is not None:
         nxt, info = onboard_tick(
             st,
-            t_s,
+            world,
             inputs.offset_enu_m,
             inputs.leader,
             inputs.leader_weight,
@@ -156,7 +163,7 @@ def vehicle_tick(
         return nxt, ap, info
     ref = autopilot.reference(ap, body, ap_params)
     vehicle = control_tick(
-        st.vehicle, ref, t_s, cfg.vehicle, cfg.disturbance, idle=autopilot.motors_idle(ap, body)
+        st.vehicle, ref, world, cfg.vehicle, cfg.disturbance, idle=autopilot.motors_idle(ap, body)
     )
     agent = AgentState(vehicle.body.pos_enu_m, vehicle.body.vel_enu_mps)
     return OnboardState(vehicle, agent), ap, TickInfo((0.0, 0.0, 0.0), False, False, False)

@@ -20,6 +20,7 @@ lockstep run is deterministic whatever order datagrams arrive in.
 
 from __future__ import annotations
 
+import collections
 import math
 import select
 import signal
@@ -93,6 +94,9 @@ class VehicleProcess:
         self.pending_once: set[str] = set()
         self.ctx = telemetry.TelemetryContext(self.home, 0)
         self.ignored_other_target = 0
+        self.mission_offset_s: float | None = None
+        self.leader_latency_ms: collections.deque[float] = collections.deque(maxlen=20000)
+        self.max_lag_s = 0.0
         self.flags_since_sample = 0
         self.session: Any = None
         self.fleet_link: FleetLink | None = None
@@ -206,7 +210,7 @@ class VehicleProcess:
         if fl is None or fl.scenario is None:
             return None
         scn = fl.scenario
-        offsets = scn.schedule.offsets_at(self.t_s)
+        offsets = scn.schedule.offsets_at(self.world_t_s)
         i = self.vid - 1
         neighbours = [
             (w, neighbour_agents[j + 1], offsets[j])
@@ -224,12 +228,24 @@ class VehicleProcess:
             return onboard_config(fl.scenario, fl.method)
         return OnboardConfig(self.params, _default_formation(), "proposed")
 
+    @property
+    def world_t_s(self) -> float:
+        """Mission time: the vehicle's own time in lockstep, estimated in real time."""
+        return self.t_s + (self.mission_offset_s or 0.0)
+
     def step(self, inputs: FormationInputs | None) -> None:
         """One control tick from t_s to t_s + dt."""
         fl = self.fleet_link
         obstacles = fl.obstacles() if fl is not None else ()
         self.state, self.ap, info = vehicle_tick(
-            self.state, self.ap, self.t_s, inputs, obstacles, self._config(), self.ap_params
+            self.state,
+            self.ap,
+            self.t_s,
+            inputs,
+            obstacles,
+            self._config(),
+            self.ap_params,
+            world_t_s=self.world_t_s,
         )
         self.flags_since_sample |= (
             int(info.avoiding)
@@ -266,7 +282,7 @@ class VehicleProcess:
         fl.publish_state(
             payloads.VehicleState(
                 vid=self.vid,
-                t_s=self.t_s,
+                t_s=self.world_t_s,
                 tick=self.tick,
                 agent_pos_enu_m=a.pos_enu_m,
                 agent_vel_enu_mps=a.vel_enu_mps,
@@ -323,7 +339,6 @@ class VehicleProcess:
     ) -> None:
         dt = self.params.rates.control_dt_s
         t0 = self.clock()
-        self.max_lag_s = 0.0
         while self.t_s < duration_s and not should_stop():
             target = (self.clock() - t0) * speed
             n = 0
@@ -338,19 +353,62 @@ class VehicleProcess:
                 self.step(inputs)
                 if self.tick % 2 == 0:
                     self.publish_state()
+                if self.fleet_link is not None and self.tick % 100 == 0:
+                    for msg in self.realtime_report():
+                        for link in self.links:
+                            link.send(msg)
                 n += 1
             wait = max(0.0, (self.t_s + dt - (self.clock() - t0) * speed) / speed)
             if wait > 0:
                 select.select(self._fds(), [], [], min(wait, 0.05))
 
     def _realtime_inputs(self, fl: FleetLink) -> FormationInputs | None:
-        leader = _leader(fl.leader) if fl.leader is not None else None
+        """The latest leader, neighbour and proximity data, brought to the
+        estimated mission time (each message is a linear motion sample)."""
+        for arrived_mono_s, ls in fl.leader_arrivals:
+            # mission time - own time, at least as large as any single arrival shows
+            cand = ls.t_s - self.t_s
+            if self.mission_offset_s is None or cand > self.mission_offset_s:
+                self.mission_offset_s = cand
+            if ls.sent_mono_s > 0.0:  # zenoh transport latency (same host, same clock)
+                self.leader_latency_ms.append((arrived_mono_s - ls.sent_mono_s) * 1000.0)
+        fl.leader_arrivals.clear()
+        if fl.leader is None:
+            return None  # no leader yet: the autopilot holds
+        t = self.world_t_s
+        ls = fl.leader
+        d = t - ls.t_s
+        leader = LeaderState(
+            tuple(
+                p + v * d + 0.5 * a * d * d
+                for p, v, a in zip(ls.pos_enu_m, ls.vel_enu_mps, ls.acc_enu_mps2, strict=True)
+            ),  # type: ignore[arg-type]
+            tuple(v + a * d for v, a in zip(ls.vel_enu_mps, ls.acc_enu_mps2, strict=True)),  # type: ignore[arg-type]
+            ls.acc_enu_mps2,
+        )
         positions = dict(fl.proximity.positions) if fl.proximity is not None else {}
-        agents = {
-            j: AgentState(s.agent_pos_enu_m, s.agent_vel_enu_mps)
-            for j, s in fl.latest_neighbour.items()
-        }
+        agents = {}
+        for j, st in fl.latest_neighbour.items():
+            dj = t - st.t_s
+            pos = tuple(
+                p + v * dj for p, v in zip(st.agent_pos_enu_m, st.agent_vel_enu_mps, strict=True)
+            )
+            agents[j] = AgentState(pos, st.agent_vel_enu_mps)  # type: ignore[arg-type]
         return self._inputs(leader, positions, agents)
+
+    def realtime_report(self) -> Any:
+        """Leader latency (p50, p99) and worst clock lag, as NAMED_VALUE_FLOATs."""
+        lat = sorted(self.leader_latency_ms)
+        t_ms = round(self.t_s * 1000.0)
+
+        def pct(q: float) -> float:
+            return lat[min(len(lat) - 1, int(q * len(lat)))] if lat else math.nan
+
+        return [
+            m.MAVLink_named_value_float_message(t_ms, b"LDR_P50", pct(0.5)),
+            m.MAVLink_named_value_float_message(t_ms, b"LDR_P99", pct(0.99)),
+            m.MAVLink_named_value_float_message(t_ms, b"LAG_MAX", self.max_lag_s * 1000.0),
+        ]
 
     def close(self) -> None:
         for link in self.links:
