@@ -13,10 +13,12 @@ view on TCP 8080 (shifted too only with `shift_web=True`). With offset 0 every
 number is what PX4, MAVSDK and QGroundControl expect, so the stock tools connect
 without flags; a non-zero offset lets test runs sit side by side.
 
-The plan holds at most 9 vehicles (`MAX_VEHICLES`): vehicle 10's API port would be
-the ground-station port 14550, and from vehicle 41 on the API ports run into the
-vehicles' own bind ports. `check(n_vehicles)` rejects such a plan by naming the
-clash, and any plan that leaves 1024..65535.
+Vehicles 1..9 use exactly PX4's numbers. From vehicle 10 on, 14540 + I would be
+the ground-station port 14550 itself, so their API links move to a range of their
+own: they send to 20000 + I and bind 21000 + I (shifted like everything else);
+the ground-station links keep 18570 + I. The plan holds `MAX_VEHICLES` = 244
+vehicles (the MAVLink system ids 1..244). `check(n_vehicles)` rejects a plan with
+a clash, naming it, and any plan that leaves 1024..65535.
 
 `mavproxy_master(i)` talks to one vehicle by sending to its ground-station link
 (`udpout:`, so MAVProxy speaks first and `--cmd` works; notes section 3); for
@@ -43,14 +45,18 @@ GCS_LOCAL_BASE: Final = 18570
 GCS_PORT: Final = 14550
 ZENOH_PORT: Final = 7447
 WEB_PORT: Final = 8080
-MAX_VEHICLES: Final = GCS_PORT - API_REMOTE_BASE - 1  # 9
+PX4_VEHICLES: Final = GCS_PORT - API_REMOTE_BASE - 1  # 9 fit PX4's own numbers
+API_REMOTE_BASE_EXTRA: Final = 20000  # API links of vehicles 10 and up
+API_LOCAL_BASE_EXTRA: Final = 21000
+MAX_VEHICLES: Final = 244  # MAVLink system ids 1..244 (protocol.mavlink)
 PORT_MIN: Final = 1024
 PORT_MAX: Final = 65535
 
 # Offsets tried by free_port_offset: multiples of 100 in 100..6900. For fleets of
-# up to MAX_VEHICLES no two of these plans share a port (checked by the tests), all
-# ports stay below Linux's ephemeral range (32768..), and offset 0, the stock tools'
-# ports, is never taken by a test.
+# up to PX4_VEHICLES no two of these plans share a port (checked by the tests; a
+# larger fleet's plans can overlap, which the binding check of free_port_offset
+# catches), all ports stay below Linux's ephemeral range (32768..), and offset 0,
+# the stock tools' ports, is never taken by a test.
 DEFAULT_OFFSET_CANDIDATES: Final = tuple(range(100, 7000, 100))
 
 Proto = Literal["udp", "tcp"]
@@ -88,11 +94,13 @@ class PortPlan:
 
     def vehicle_api_remote(self, i: int) -> tuple[str, int]:
         """Where vehicle i sends its API link (MAVSDK binds this port)."""
-        return (self.host, API_REMOTE_BASE + self._vehicle(i) + self.offset)
+        base = API_REMOTE_BASE if self._vehicle(i) <= PX4_VEHICLES else API_REMOTE_BASE_EXTRA
+        return (self.host, base + i + self.offset)
 
     def vehicle_api_local(self, i: int) -> tuple[str, int]:
         """Where vehicle i binds its API link."""
-        return (self.host, API_LOCAL_BASE + self._vehicle(i) + self.offset)
+        base = API_LOCAL_BASE if self._vehicle(i) <= PX4_VEHICLES else API_LOCAL_BASE_EXTRA
+        return (self.host, base + i + self.offset)
 
     def vehicle_gcs_local(self, i: int) -> tuple[str, int]:
         """Where vehicle i binds its ground-station link."""
@@ -139,6 +147,8 @@ class PortPlan:
         """Every port a run of `n_vehicles` binds (web view included), by role."""
         if isinstance(n_vehicles, bool) or not isinstance(n_vehicles, int) or n_vehicles < 1:
             raise ValueError(f"n_vehicles must be an int >= 1, got {n_vehicles!r}")
+        if n_vehicles > MAX_VEHICLES:
+            raise ValueError(f"the plan holds at most {MAX_VEHICLES} vehicles, not {n_vehicles}")
         uses = [
             PortUse("gcs", "udp", self.host, self.gcs_port),
             PortUse("zenoh", "tcp", self.host, self.zenoh_port),
@@ -168,7 +178,7 @@ class PortPlan:
             if use.port in seen:
                 raise ValueError(
                     f"offset {self.offset}, {n_vehicles} vehicles: {use.role} and {seen[use.port]} "
-                    f"both use port {use.port} (the plan holds at most {MAX_VEHICLES} vehicles)"
+                    f"both use port {use.port}"
                 )
             seen[use.port] = use.role
 

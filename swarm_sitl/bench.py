@@ -175,3 +175,119 @@ def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str,
         "lockstep_loop_s": metrics["wall_time_s"],
         "launch_s": launch_s,
     }
+
+
+def fleet_scenario_text(n: int, duration_s: float) -> str:
+    """A line formation of n vehicles 1.2 m apart behind the paper's leader, no
+    obstacles: the load of a fleet without the geometry (for the scaling bench)."""
+    half = (n - 1) / 2.0
+    lines = [
+        f'name = "fleet-{n}"',
+        f"duration_s = {duration_s}",
+        "[leader]",
+        "start_enu_m = [0.0, 0.0, 2.0]",
+        "velocity_enu_mps = [0.6, 0.0, 0.0]",
+        "sine_amplitude_enu_m = [0.0, 1.0, 0.0]",
+        "sine_omega_radps = [0.0, 0.1, 0.0]",
+    ]
+    for i in range(n):
+        lines += ["[[vehicles]]", f"initial_enu_m = [{-(i % 2) * 1.0}, {(half - i) * 1.2}, 0.0]"]
+    offsets = ", ".join(f"[0.0, {(half - i) * 1.2}, 0.0]" for i in range(n))
+    lines += ["[[formation]]", "start_s = 0.0", f"offsets_enu_m = [{offsets}]"]
+    mid = n // 2
+    leader = [1.0 if i in (mid - 1, mid) or n == 1 else 0.0 for i in range(n)]
+    rows = []
+    for i in range(n):
+        row = [0.0] * n
+        if i < mid - 1:
+            row[i + 1] = 1.0  # outer vehicles hear their inner neighbour
+        elif i > mid:
+            row[i - 1] = 1.0
+        elif n > 1 and i == mid - 1:
+            row[mid] = 1.0
+        elif n > 1 and i == mid:
+            row[mid - 1] = 1.0
+        rows.append("[" + ", ".join(str(x) for x in row) + "]")
+    lines += ["[topology]", f"leader_weights = {leader}", "adjacency = [" + ", ".join(rows) + "]"]
+    lines += ["[gains]", "beta = 3.0"]
+    return "\n".join(lines) + "\n"
+
+
+def bench_realtime_scaling(
+    sizes: tuple[int, ...] = (4, 8, 16, 24, 32),
+    duration_s: float = 15.0,
+    console: Console | None = None,
+) -> list[dict[str, float]]:
+    """Real-time launches of growing fleets: real-time factor, worst clock lag,
+    leader latency and CPU per vehicle; 'holds' = RTF >= 0.99 and lag <= 50 ms."""
+    import json
+    import resource
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    from protocol.ports import free_port_offset
+
+    con = console or Console()
+    rows = []
+    table = Table(title=f"real-time launches, {duration_s:.0f} s each")
+    for col in (
+        "vehicles",
+        "RTF",
+        "worst lag ms",
+        "leader p50 ms",
+        "leader p99 ms",
+        "CPU/vehicle %",
+        "holds",
+    ):
+        table.add_column(col, justify="right")
+    for n in sizes:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / f"fleet-{n}.toml"
+            path.write_text(fleet_scenario_text(n, duration_s))
+            out = Path(tmp) / "out"
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "swarm_sitl.cli",
+                    "launch",
+                    str(path),
+                    "--clock",
+                    "realtime",
+                    "--out",
+                    str(out),
+                    "--port-offset",
+                    str(free_port_offset(n)),
+                ],
+                check=True,
+                capture_output=True,
+            )
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            m = json.loads((out / "metrics.json").read_text())
+        cpu_s = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        wall = m["wall_time_s"]
+        row = {
+            "vehicles": n,
+            "rtf": m["real_time_factor"],
+            "lag_ms": m["max_clock_lag_ms"],
+            "p50_ms": m["leader_latency_p50_ms"],
+            "p99_ms": m["leader_latency_p99_ms"],
+            "cpu_per_vehicle_pct": 100.0 * cpu_s / wall / n,
+        }
+        row["holds"] = float(row["rtf"] >= 0.99 and row["lag_ms"] <= 50.0)
+        rows.append(row)
+        table.add_row(
+            str(n),
+            f"{row['rtf']:.3f}",
+            f"{row['lag_ms']:.0f}",
+            f"{row['p50_ms']:.1f}",
+            f"{row['p99_ms']:.1f}",
+            f"{row['cpu_per_vehicle_pct']:.1f}",
+            "yes" if row["holds"] else "no",
+        )
+    con.print(table)
+    con.print("CPU per vehicle includes start-up, landing and the ground station's share.")
+    return rows

@@ -198,7 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.set_defaults(func=_cmd_bench)
 
     v = sub.add_parser("vehicle", help="one simulated quadrotor speaking MAVLink 2 over UDP")
-    v.add_argument("--id", type=int, required=True, help="vehicle id = MAVLink system id (1..9)")
+    v.add_argument("--id", type=int, required=True, help="vehicle id = MAVLink system id (1..244)")
     v.add_argument(
         "--start", type=_triple, default=(0.0, 0.0, 0.0), help="start position x,y,z ENU m"
     )

@@ -11,6 +11,7 @@ import pytest
 from protocol.ports import (
     DEFAULT_OFFSET_CANDIDATES,
     MAX_VEHICLES,
+    PX4_VEHICLES,
     PortPlan,
     free_port_offset,
 )
@@ -55,12 +56,16 @@ def test_plan_is_frozen_and_validated() -> None:
             plan.vehicle_api_remote(bad)
 
 
-def test_check_holds_up_to_nine_vehicles() -> None:
-    assert MAX_VEHICLES == 9
-    for n in range(1, MAX_VEHICLES + 1):
+def test_check_holds_a_fleet_of_every_mavlink_system_id() -> None:
+    assert MAX_VEHICLES == 244
+    for n in (1, 9, 10, 32, MAX_VEHICLES):
         PortPlan().check(n)
-    with pytest.raises(ValueError, match=r"vehicle 10 api remote.*gcs|gcs.*vehicle 10 api remote"):
-        PortPlan().check(10)
+        PortPlan(offset=6900).check(n)
+    # vehicles 1..9 keep PX4's numbers; from 10 on the API links move away from 14550
+    assert PortPlan().vehicle_api_remote(9)[1] == 14549
+    assert PortPlan().vehicle_api_remote(10)[1] == 20010
+    assert PortPlan().vehicle_api_local(10)[1] == 21010
+    assert PortPlan().vehicle_gcs_local(10)[1] == 18580
 
 
 def test_check_keeps_ports_in_range() -> None:
@@ -84,8 +89,8 @@ def test_candidate_offsets_never_share_a_port() -> None:
     ports = {}
     for offset in DEFAULT_OFFSET_CANDIDATES:
         plan = PortPlan(offset, shift_web=True)
-        plan.check(MAX_VEHICLES)
-        used = {u.port for u in plan.port_uses(MAX_VEHICLES)}
+        plan.check(PX4_VEHICLES)
+        used = {u.port for u in plan.port_uses(PX4_VEHICLES)}
         assert max(used) < 32768  # below Linux's ephemeral range
         ports[offset] = used
     for a, b in itertools.combinations(ports, 2):
@@ -115,5 +120,6 @@ def test_free_port_offset_binds_and_skips_busy_plans() -> None:
 
 
 def test_free_port_offset_refuses_a_fleet_the_plan_cannot_hold() -> None:
-    with pytest.raises(ValueError, match="at most 9"):
-        free_port_offset(10)
+    with pytest.raises(ValueError):
+        free_port_offset(MAX_VEHICLES + 1)
+    assert free_port_offset(32) in DEFAULT_OFFSET_CANDIDATES

@@ -343,7 +343,8 @@ class VehicleProcess:
             target = (self.clock() - t0) * speed
             n = 0
             while self.t_s + dt <= target + 1e-9 and n < 50:  # catch up, bounded per wake-up
-                self.max_lag_s = max(self.max_lag_s, target - self.t_s - dt)
+                if self.ap.armed:  # the mission's lag, not the start-up's
+                    self.max_lag_s = max(self.max_lag_s, target - self.t_s - dt)
                 self.handle_mavlink()
                 inputs = None
                 if self.fleet_link is not None:
