@@ -139,10 +139,10 @@ class TelemetryRecorder:
             "dist_hat_mps2": dhat.reshape(len(t), n, 3),
             "obstacle_pos_enu_m": np.asarray(
                 [[p for p, _ in row] for row in poses], dtype=float
-            ).reshape(-1, m, 3),
+            ).reshape(len(t), m, 3),
             "obstacle_yaw_rad": np.asarray(
                 [[y for _, y in row] for row in poses], dtype=float
-            ).reshape(-1, m),
+            ).reshape(len(t), m),
             "obstacle_names": np.asarray([o.name for o in scn.obstacles], dtype=str),
             "vehicle_ids": np.arange(1, n + 1),
             "formation_switch_times_s": np.asarray(scn.schedule.switch_times_s(), dtype=float),

@@ -72,8 +72,8 @@ def launch(
                             "vehicle",
                             "--id",
                             str(i),
-                            "--start",
-                            ",".join(repr(c) for c in pos),
+                            # "=" form: a negative coordinate is not an option
+                            "--start=" + ",".join(repr(c) for c in pos),
                             *common,
                         ],
                         log_path=out / "logs" / f"vehicle-{i}.log",

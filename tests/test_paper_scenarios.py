@@ -186,3 +186,13 @@ def test_runs_are_deterministic():
     b = simulate(scn, "proposed", duration_s=20.0).as_arrays(scn)
     for key in a:
         assert np.array_equal(a[key], b[key]), key
+
+
+def test_a_scenario_without_obstacles_runs_and_records(tmp_path):
+    from swarm_sitl.bench import fleet_scenario_text
+    from vehicle_sim.scenario import load_scenario_text
+
+    scn = load_scenario_text(fleet_scenario_text(6, 3.0), tmp_path / "fleet.toml")
+    traj = simulate(scn, "proposed").as_arrays(scn)
+    assert traj["pos_enu_m"].shape == (151, 6, 3)
+    assert traj["obstacle_pos_enu_m"].shape == (151, 0, 3)

@@ -68,6 +68,8 @@ class VehicleProcess:
     fleet: str | None = None
     """zenoh fleet name; None flies alone without a formation link."""
     clock: Callable[[], float] = time.monotonic
+    should_stop: Callable[[], bool] = lambda: False
+    """Checked while waiting for the router, so a stop request is never stuck."""
 
     def __post_init__(self) -> None:
         body = landed_state(self.start_enu_m)
@@ -102,7 +104,9 @@ class VehicleProcess:
         self.fleet_link: FleetLink | None = None
         if self.fleet is not None:
             self.session = open_session(
-                lambda: client_config([self.plan.zenoh_endpoint]), retry_for_s=ROUTER_WAIT_S
+                lambda: client_config([self.plan.zenoh_endpoint]),
+                retry_for_s=ROUTER_WAIT_S,
+                should_stop=self.should_stop,
             )
             self.fleet_link = FleetLink(self.session, self.fleet, self.vid)
 
@@ -446,7 +450,15 @@ def run_vehicle_cli(
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
-    proc = VehicleProcess(vid, plan, home, start_enu_m, fleet=fleet)
+    try:
+        proc = VehicleProcess(
+            vid, plan, home, start_enu_m, fleet=fleet, should_stop=lambda: stop["flag"]
+        )
+    except Exception as exc:  # zenoh refused, or stopped while waiting for the router
+        if stop["flag"]:
+            return 0
+        print(f"vehicle {vid}: cannot start: {exc}", flush=True)
+        return 1
     api = plan.vehicle_api_remote(vid)[1]
     print(
         f"vehicle {vid}: MAVLink 2 API link -> udp {plan.host}:{api} (MAVSDK: {plan.mavsdk_url(vid)}), "

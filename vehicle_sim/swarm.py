@@ -178,8 +178,10 @@ class Recording:
             "prohibited_obstacle": np.asarray(self.prohibited_obstacle, dtype=bool),
             "dist_true_mps2": np.asarray(self.dist_true, dtype=float),
             "dist_hat_mps2": np.asarray(self.dist_hat, dtype=float),
-            "obstacle_pos_enu_m": np.asarray(self.obstacle_pos, dtype=float).reshape(-1, m, 3),
-            "obstacle_yaw_rad": np.asarray(self.obstacle_yaw, dtype=float).reshape(-1, m),
+            "obstacle_pos_enu_m": np.asarray(self.obstacle_pos, dtype=float).reshape(
+                len(self.t), m, 3
+            ),
+            "obstacle_yaw_rad": np.asarray(self.obstacle_yaw, dtype=float).reshape(len(self.t), m),
             "obstacle_names": np.asarray([o.name for o in scn.obstacles], dtype=str),
             "vehicle_ids": np.arange(1, scn.n_vehicles + 1),
             "formation_switch_times_s": np.asarray(scn.schedule.switch_times_s(), dtype=float),
