@@ -118,7 +118,10 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
     gs = GroundStation(scn, args.method, PortPlan(args.port_offset), fleet, out)
     t0 = time.perf_counter()
     try:
-        show = lambda t: print(f"gcs: t = {t:5.1f} s", flush=True)  # noqa: E731
+
+        def show(t: float) -> None:
+            print(f"gcs: t = {t:5.1f} s", flush=True)
+
         if args.clock == "lockstep":
             gs.run_lockstep(progress=show)
         else:

@@ -38,7 +38,7 @@ from vehicle_sim import telemetry
 from vehicle_sim.autopilot import AutopilotParams, Mode, OffboardSetpoint, Result
 from vehicle_sim.dynamics import landed_state
 from vehicle_sim.fleet_link import FleetLink
-from vehicle_sim.formation import AgentState, LeaderState
+from vehicle_sim.formation import AgentState, FormationGains, LeaderState
 from vehicle_sim.mav_link import UdpMavLink
 from vehicle_sim.onboard import FormationInputs, OnboardConfig, OnboardState, vehicle_tick
 from vehicle_sim.params import VehicleParams
@@ -230,7 +230,7 @@ class VehicleProcess:
         fl = self.fleet_link
         if fl is not None and fl.scenario is not None:
             return onboard_config(fl.scenario, fl.method)
-        return OnboardConfig(self.params, _default_formation(), "proposed")
+        return OnboardConfig(self.params, FormationGains(), "proposed")
 
     @property
     def world_t_s(self) -> float:
@@ -426,12 +426,6 @@ class VehicleProcess:
 
 def _leader(ls: payloads.LeaderState) -> LeaderState:
     return LeaderState(ls.pos_enu_m, ls.vel_enu_mps, ls.acc_enu_mps2)
-
-
-def _default_formation():
-    from vehicle_sim.formation import FormationGains
-
-    return FormationGains()
 
 
 def run_vehicle_cli(
