@@ -299,3 +299,60 @@ def test_realtime_launch_holds_the_formation_and_reports_its_timing(tmp_path):
     assert math.isfinite(m["assembled_time_s"]) and m["max_tracking_error_m"] < 1.5
     traj = np.load(out / "trajectory.npz")
     assert np.allclose(np.diff(traj["t"]), 0.02) and traj["t"][-1] == pytest.approx(20.0)
+
+
+def test_parameter_protocol_list_read_set_reject_and_effect_in_flight():
+    offset = free_port_offset(1)
+    plan = PortPlan(offset)
+    api = plan.vehicle_api_remote(1)[1]
+    conn = mavutil.mavlink_connection(
+        f"udpin:127.0.0.1:{api}", source_system=200, source_component=190
+    )
+    proc = subprocess.Popen([*CLI, "vehicle", "--id", "1", "--port-offset", str(offset)], cwd=ROOT)
+    m = mavutil.mavlink
+    real32 = m.MAV_PARAM_TYPE_REAL32
+    try:
+        _wait_msg(conn, "HEARTBEAT", 20.0)
+        conn.mav.param_request_list_send(1, 1)
+        got = {}
+        count = None
+        deadline = time.monotonic() + 5
+        while (count is None or len(got) < count) and time.monotonic() < deadline:
+            pv = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+            if pv is not None:
+                count = pv.param_count
+                got[pv.param_index] = (pv.param_id, pv.param_value, pv.param_type)
+        assert count is not None and count >= 20 and sorted(got) == list(range(count))
+        assert all(len(pid) <= 16 and ptype == real32 for pid, _, ptype in got.values())
+        names = {pid: v for pid, v, _ in got.values()}
+        assert names["MIS_TAKEOFF_ALT"] == pytest.approx(2.5)
+        # read by name and by index
+        conn.mav.param_request_read_send(1, 1, b"FORM_BETA", -1)
+        pv = _wait_msg(conn, "PARAM_VALUE", 5.0, lambda p: p.param_id == "FORM_BETA")
+        idx = pv.param_index
+        conn.mav.param_request_read_send(1, 1, b"", idx)
+        assert (
+            _wait_msg(conn, "PARAM_VALUE", 5.0, lambda p: p.param_index == idx).param_id
+            == "FORM_BETA"
+        )
+        # a set is echoed; a refused set echoes the value in force
+        conn.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", 4.0, real32)
+        pv = _wait_msg(conn, "PARAM_VALUE", 5.0, lambda p: p.param_id == "MIS_TAKEOFF_ALT")
+        assert pv.param_value == pytest.approx(4.0)
+        conn.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", 1000.0, real32)
+        pv = _wait_msg(conn, "PARAM_VALUE", 5.0, lambda p: p.param_id == "MIS_TAKEOFF_ALT")
+        assert pv.param_value == pytest.approx(4.0)
+        # the change takes effect: takeoff climbs to the new MIS_TAKEOFF_ALT
+        assert _command(conn, 1, m.MAV_CMD_COMPONENT_ARM_DISARM, 1) == m.MAV_RESULT_ACCEPTED
+        nan = math.nan
+        assert (
+            _command(conn, 1, m.MAV_CMD_NAV_TAKEOFF, nan, nan, nan, nan, nan, nan, nan)
+            == m.MAV_RESULT_ACCEPTED
+        )
+        pos = _wait_msg(conn, "LOCAL_POSITION_NED", 30.0, lambda p: p.z < -3.9)
+        assert pos.z > -4.3
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+        conn.close()
+    assert proc.returncode == 0

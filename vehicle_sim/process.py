@@ -30,11 +30,18 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from protocol import frames, payloads
-from protocol.mavlink import AUTOPILOT_COMPID, mavlink2
+from protocol.mavlink import (
+    AUTOPILOT_COMPID,
+    mavlink2,
+    param_decode,
+    param_id_str,
+    param_value_bytes,
+    param_value_message,
+)
 from protocol.ports import PortPlan
 from protocol.session import client_config, open_session
 from vehicle_sim import autopilot as ap_mod
-from vehicle_sim import telemetry
+from vehicle_sim import parameters, telemetry
 from vehicle_sim.autopilot import AutopilotParams, Mode, OffboardSetpoint, Result
 from vehicle_sim.dynamics import landed_state
 from vehicle_sim.fleet_link import FleetLink
@@ -96,6 +103,10 @@ class VehicleProcess:
         self.pending_once: set[str] = set()
         self.ctx = telemetry.TelemetryContext(self.home, 0)
         self.ignored_other_target = 0
+        self.param_sets: dict[str, float] = {}
+        self.param_version = 0
+        self._tunables_key: tuple[int, int] | None = None
+        self._tunables: parameters.Tunables | None = None
         self.mission_offset_s: float | None = None
         self.leader_latency_ms: collections.deque[float] = collections.deque(maxlen=20000)
         self.max_lag_s = 0.0
@@ -136,6 +147,8 @@ class VehicleProcess:
                     )
                 elif kind == "SET_POSITION_TARGET_LOCAL_NED":
                     self._setpoint(msg)
+                elif kind in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
+                    self._param(link, msg, kind)
 
     def _formation_ready(self) -> bool:
         fl = self.fleet_link
@@ -151,7 +164,7 @@ class VehicleProcess:
         if c == m.MAV_CMD_NAV_TAKEOFF:
             alt = getattr(msg, "param7", math.nan)
             rel = alt - self.home.alt_m if math.isfinite(alt) else None
-            self.ap, r = ap_mod.takeoff(self.ap, body, self.ap_params, rel)
+            self.ap, r = ap_mod.takeoff(self.ap, body, self.tunables().autopilot, rel)
             return MAV_RESULTS[r]
         modes = {
             m.MAV_CMD_NAV_LAND: Mode.LAND,
@@ -160,7 +173,12 @@ class VehicleProcess:
         }
         if c in modes:
             self.ap, r = ap_mod.set_mode(
-                self.ap, body, modes[c], self.t_s, self.ap_params, self._formation_ready()
+                self.ap,
+                body,
+                modes[c],
+                self.t_s,
+                self.tunables().autopilot,
+                self._formation_ready(),
             )
             return MAV_RESULTS[r]
         if c == m.MAV_CMD_DO_SET_MODE:
@@ -170,7 +188,7 @@ class VehicleProcess:
             if mode is None:
                 return m.MAV_RESULT_DENIED  # a mode we do not fly: bad parameter
             self.ap, r = ap_mod.set_mode(
-                self.ap, body, mode, self.t_s, self.ap_params, self._formation_ready()
+                self.ap, body, mode, self.t_s, self.tunables().autopilot, self._formation_ready()
             )
             return MAV_RESULTS[r]
         if c in (m.MAV_CMD_SET_MESSAGE_INTERVAL, m.MAV_CMD_REQUEST_MESSAGE):
@@ -192,6 +210,58 @@ class VehicleProcess:
                 self.every[name] = max(1, round(us * 1e-6 / dt))
             return m.MAV_RESULT_ACCEPTED
         return m.MAV_RESULT_UNSUPPORTED
+
+    # --- parameters (devguide parameter protocol) ---------------------------
+    def tunables(self) -> parameters.Tunables:
+        """Scenario (or default) values with this vehicle's parameter sets on top."""
+        fl = self.fleet_link
+        scn = fl.scenario if fl is not None else None
+        key = (id(scn), self.param_version)
+        if self._tunables_key != key:
+            base = parameters.Tunables(
+                scn.vehicle if scn is not None else self.params,
+                self.ap_params,
+                scn.formation if scn is not None else FormationGains(),
+            )
+            for name, value in self.param_sets.items():
+                base = parameters.set_value(base, name, value)
+            self._tunables, self._tunables_key = base, key
+        assert self._tunables is not None
+        return self._tunables
+
+    def _param_value(self, index: int) -> Any:
+        spec = parameters.SPECS[index]
+        value = parameters.get(self.tunables(), spec.name)
+        return param_value_message(
+            spec.name, value, m.MAV_PARAM_TYPE_REAL32, len(parameters.SPECS), index
+        )
+
+    def _param(self, link: UdpMavLink, msg: Any, kind: str) -> None:
+        names = [s.name for s in parameters.SPECS]
+        if kind == "PARAM_REQUEST_LIST":
+            for i in range(len(names)):
+                link.send(self._param_value(i))
+            return
+        name = param_id_str(msg.param_id) if kind == "PARAM_SET" or msg.param_index < 0 else None
+        if kind == "PARAM_REQUEST_READ":
+            index = (
+                msg.param_index if name is None else (names.index(name) if name in names else -1)
+            )
+            if 0 <= index < len(names):
+                link.send(self._param_value(index))
+            return
+        if name not in names:
+            return  # unknown: no PARAM_VALUE, the sender times out (devguide)
+        try:
+            value = float(param_decode(param_value_bytes(msg), m.MAV_PARAM_TYPE_REAL32))
+            trial = parameters.set_value(self.tunables(), name, value)
+        except (ValueError, parameters.ParamError):
+            trial = None
+        if trial is not None:
+            self.param_sets[name] = value
+            self.param_version += 1
+        # echo the value now in force: the new one, or the current one on a refusal
+        link.send(self._param_value(names.index(name)))
 
     def _setpoint(self, msg: Any) -> None:
         mask = msg.type_mask
@@ -228,9 +298,13 @@ class VehicleProcess:
 
     def _config(self) -> OnboardConfig:
         fl = self.fleet_link
+        tun = self.tunables()
         if fl is not None and fl.scenario is not None:
-            return onboard_config(fl.scenario, fl.method)
-        return OnboardConfig(self.params, FormationGains(), "proposed")
+            cfg = onboard_config(fl.scenario, fl.method)
+            if not self.param_sets:
+                return cfg
+            return OnboardConfig(tun.vehicle, tun.formation, cfg.method, cfg.disturbance)
+        return OnboardConfig(tun.vehicle, tun.formation, "proposed")
 
     @property
     def world_t_s(self) -> float:
@@ -248,7 +322,7 @@ class VehicleProcess:
             inputs,
             obstacles,
             self._config(),
-            self.ap_params,
+            self.tunables().autopilot,
             world_t_s=self.world_t_s,
         )
         self.flags_since_sample |= (

@@ -1,0 +1,47 @@
+"""The parameter table (pure): names, ranges, and sets that reach the dataclasses."""
+
+from __future__ import annotations
+
+import pytest
+
+from vehicle_sim import parameters as prm
+from vehicle_sim.autopilot import AutopilotParams
+from vehicle_sim.formation import FormationGains
+from vehicle_sim.params import VehicleParams
+
+BASE = prm.Tunables(VehicleParams(), AutopilotParams(), FormationGains())
+
+
+def test_every_parameter_reads_its_field_and_fits_mavlink():
+    assert len({s.name for s in prm.SPECS}) == len(prm.SPECS)
+    for spec in prm.SPECS:
+        assert len(spec.name) <= 16 and spec.name.isascii() and spec.unit
+        value = prm.get(BASE, spec.name)
+        assert spec.lo <= value <= spec.hi, spec.name  # defaults are inside their range
+
+
+def test_a_set_changes_exactly_its_field():
+    t = prm.set_value(BASE, "POS_K1", 3.0)
+    assert (
+        t.vehicle.position.k1_per_s == 3.0
+        and t.vehicle.position.k2_per_s == BASE.vehicle.position.k2_per_s
+    )
+    t = prm.set_value(t, "FORM_RO_MAX", 1.8)
+    assert t.formation.obstacle_zone.avoidance_m == 1.8
+    t = prm.set_value(t, "MIS_TAKEOFF_ALT", 3.5)
+    assert t.autopilot.takeoff_alt_m == 3.5 and prm.get(t, "POS_K1") == 3.0
+
+
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [
+        ("POS_K1", -1.0),
+        ("POS_K1", float("nan")),
+        ("MIS_TAKEOFF_ALT", 1e6),
+        ("NO_SUCH", 1.0),
+        ("FORM_RU_MIN", 2.0),
+    ],  # r_u above R_u (0.95 m): an inconsistent zone
+)
+def test_refused_sets(name, value):
+    with pytest.raises(prm.ParamError):
+        prm.set_value(BASE, name, value)
