@@ -222,25 +222,7 @@ class GroundStation:
         n = scn.n_vehicles
         dt = scn.vehicle.rates.control_dt_s
         n_ticks = round(scn.duration_s / dt)
-        self.log(
-            f"gcs: waiting for {n} vehicles on udp {self.plan.gcs_port} and zenoh {self.plan.zenoh_endpoint}"
-        )
-        self._wait(
-            lambda: all(v in self.hub.vehicles for v in range(1, n + 1)), 60.0, "vehicle heartbeats"
-        )
-        self._wait(
-            lambda: all(0 in self.states.get(v, {}) for v in range(1, n + 1)),
-            60.0,
-            "vehicle states on zenoh",
-        )
-        self.publish_world()
-        self.command_all(m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm")
-        main, sub = MISSION_MODE
-        self.command_all(
-            m.MAV_CMD_DO_SET_MODE,
-            (float(m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)),
-            "formation start (Mission mode)",
-        )
+        self._start_fleet(lambda v: 0 in self.states.get(v, {}))
         self.log(f"gcs: {n} vehicles armed in formation mode; lockstep for {scn.duration_s:.0f} s")
         for k in range(n_ticks + 1):
             self._tick(k)
@@ -291,29 +273,13 @@ class GroundStation:
         the leader and the proximity feed go out at 50 Hz of mission time."""
         scn = self.scenario
         n = scn.n_vehicles
-        self.log(
-            f"gcs: waiting for {n} vehicles on udp {self.plan.gcs_port} and zenoh {self.plan.zenoh_endpoint}"
-        )
-        self._wait(
-            lambda: all(v in self.hub.vehicles for v in range(1, n + 1)), 60.0, "vehicle heartbeats"
-        )
-        self._wait(
-            lambda: all(self.states.get(v) for v in range(1, n + 1)),
-            60.0,
-            "vehicle states on zenoh",
-        )
-        # keep only the latest state per vehicle from here on
         self.speed = speed
-        self.mission_t0 = self.clock()
-        self.wall_t0 = time.monotonic()
-        self.publish_world()
-        self.command_all(m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm")
-        main, sub = MISSION_MODE
-        self.command_all(
-            m.MAV_CMD_DO_SET_MODE,
-            (float(m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)),
-            "formation start (Mission mode)",
-        )
+
+        def start_clock() -> None:
+            self.mission_t0 = self.clock()
+            self.wall_t0 = time.monotonic()
+
+        self._start_fleet(lambda v: bool(self.states.get(v)), before_commands=start_clock)
         self.log(
             f"gcs: {n} vehicles armed in formation mode; real time x{speed:g} for {scn.duration_s:.0f} s"
         )
@@ -372,6 +338,32 @@ class GroundStation:
         if self.out_dir is not None:
             write_outputs(self.out_dir, self.scenario, self.method, traj, metrics)
         return metrics
+
+    def _start_fleet(
+        self, has_state: Callable[[int], bool], before_commands: Callable[[], None] | None = None
+    ) -> None:
+        """Wait for every vehicle (heartbeat, and a state on zenoh that passes
+        `has_state`), publish the world, then arm all and start formation flight."""
+        n = self.scenario.n_vehicles
+        self.log(
+            f"gcs: waiting for {n} vehicles on udp {self.plan.gcs_port} and zenoh {self.plan.zenoh_endpoint}"
+        )
+        self._wait(
+            lambda: all(v in self.hub.vehicles for v in range(1, n + 1)), 60.0, "vehicle heartbeats"
+        )
+        self._wait(
+            lambda: all(has_state(v) for v in range(1, n + 1)), 60.0, "vehicle states on zenoh"
+        )
+        if before_commands is not None:
+            before_commands()
+        self.publish_world()
+        self.command_all(m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm")
+        main, sub = MISSION_MODE
+        self.command_all(
+            m.MAV_CMD_DO_SET_MODE,
+            (float(m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)),
+            "formation start (Mission mode)",
+        )
 
     def _tick(self, k: int) -> None:
         """Publish tick k and wait until every vehicle has stepped it."""

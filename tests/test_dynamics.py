@@ -40,6 +40,8 @@ CORE_MODULES = (
     "obstacles",
     "onboard",
     "swarm",
+    "autopilot",
+    "parameters",
 )
 FORBIDDEN = {"socket", "time", "zenoh", "viser", "pymavlink", "asyncio", "threading", "subprocess"}
 

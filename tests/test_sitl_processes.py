@@ -88,7 +88,7 @@ def _short_scenario(tmp_path: Path, duration_s: float) -> Path:
     return path
 
 
-def _launch(scn_path: Path, out: Path) -> None:
+def _launch(scn_path: Path, out: Path, clock: str = "lockstep") -> subprocess.CompletedProcess[str]:
     offset = free_port_offset(4)
     proc = subprocess.run(
         [
@@ -96,7 +96,7 @@ def _launch(scn_path: Path, out: Path) -> None:
             "launch",
             str(scn_path),
             "--clock",
-            "lockstep",
+            clock,
             "--out",
             str(out),
             "--port-offset",
@@ -108,6 +108,7 @@ def _launch(scn_path: Path, out: Path) -> None:
         timeout=300,
     )
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    return proc
 
 
 @pytest.mark.slow
@@ -265,25 +266,7 @@ def test_vehicle_ignores_garbage_and_commands_for_other_systems():
 def test_realtime_launch_holds_the_formation_and_reports_its_timing(tmp_path):
     scn_path = _short_scenario(tmp_path, 20.0)
     out = tmp_path / "rt"
-    offset = free_port_offset(4)
-    proc = subprocess.run(
-        [
-            *CLI,
-            "launch",
-            str(scn_path),
-            "--clock",
-            "realtime",
-            "--out",
-            str(out),
-            "--port-offset",
-            str(offset),
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    proc = _launch(scn_path, out, clock="realtime")
     assert "leader-to-vehicle zenoh latency" in proc.stdout  # the figures are printed
     m = json.loads((out / "metrics.json").read_text())
     for key in (

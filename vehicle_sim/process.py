@@ -105,8 +105,11 @@ class VehicleProcess:
         self.ignored_other_target = 0
         self.param_sets: dict[str, float] = {}
         self.param_version = 0
-        self._tunables_key: tuple[int, int] | None = None
+        self._tunables_key: int | None = None
+        self._tunables_scn: object = None
         self._tunables: parameters.Tunables | None = None
+        self._config_key: tuple[object, ...] | None = None
+        self._config_cache: OnboardConfig | None = None
         self.mission_offset_s: float | None = None
         self.leader_latency_ms: collections.deque[float] = collections.deque(maxlen=20000)
         self.max_lag_s = 0.0
@@ -216,7 +219,11 @@ class VehicleProcess:
         """Scenario (or default) values with this vehicle's parameter sets on top."""
         fl = self.fleet_link
         scn = fl.scenario if fl is not None else None
-        key = (id(scn), self.param_version)
+        # a change counter: bumped by a parameter set or a new scenario object
+        if scn is not self._tunables_scn:
+            self._tunables_scn = scn
+            self.param_version += 1
+        key = self.param_version
         if self._tunables_key != key:
             base = parameters.Tunables(
                 scn.vehicle if scn is not None else self.params,
@@ -297,14 +304,21 @@ class VehicleProcess:
         )
 
     def _config(self) -> OnboardConfig:
+        """The core's configuration, rebuilt only when the scenario, the method or
+        a parameter changed (it is read every tick)."""
         fl = self.fleet_link
-        tun = self.tunables()
-        if fl is not None and fl.scenario is not None:
-            cfg = onboard_config(fl.scenario, fl.method)
-            if not self.param_sets:
-                return cfg
-            return OnboardConfig(tun.vehicle, tun.formation, cfg.method, cfg.disturbance)
-        return OnboardConfig(tun.vehicle, tun.formation, "proposed")
+        tun = self.tunables()  # refreshes self._tunables_key
+        key: tuple[object, ...] = (self._tunables_key, fl.method if fl is not None else None)
+        if self._config_key != key:
+            if fl is not None and fl.scenario is not None:
+                cfg = onboard_config(fl.scenario, fl.method)
+                if self.param_sets:
+                    cfg = OnboardConfig(tun.vehicle, tun.formation, cfg.method, cfg.disturbance)
+            else:
+                cfg = OnboardConfig(tun.vehicle, tun.formation, "proposed")
+            self._config_cache, self._config_key = cfg, key
+        assert self._config_cache is not None
+        return self._config_cache
 
     @property
     def world_t_s(self) -> float:
