@@ -15,7 +15,14 @@ from typing import Any
 
 from gcs.commands import CommandTracker, PendingCommand
 from gcs.tlog import TlogWriter
-from protocol.mavlink import AUTOPILOT_COMPID, GCS_SYSID, mavlink2
+from protocol.mavlink import (
+    AUTOPILOT_COMPID,
+    GCS_COMPID,
+    GCS_SYSID,
+    mavlink2,
+    new_parser,
+    parse_datagram,
+)
 
 m = mavlink2
 HEARTBEAT_TIMEOUT_S = 3.0
@@ -47,22 +54,13 @@ class MavHub:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(self.bind)
         self.sock.setblocking(False)
-        self.mav = m.MAVLink(None, srcSystem=GCS_SYSID, srcComponent=m.MAV_COMP_ID_MISSIONPLANNER)
-        self.mav.robust_parsing = True
-        self._parsers: dict[tuple[str, int], Any] = {}
+        self.mav = new_parser(GCS_SYSID, GCS_COMPID)
+        self._rx = new_parser()  # stateless between datagrams (parse_datagram)
         self.tracker = CommandTracker()
         self.tlogs: dict[int, TlogWriter] = {}
 
     def fileno(self) -> int:
         return self.sock.fileno()
-
-    def _parser(self, addr: tuple[str, int]) -> Any:
-        p = self._parsers.get(addr)
-        if p is None:
-            p = m.MAVLink(None)
-            p.robust_parsing = True
-            self._parsers[addr] = p
-        return p
 
     def poll(self) -> int:
         """Read every waiting datagram; returns the number of messages taken in."""
@@ -75,15 +73,9 @@ class MavHub:
                 break
             except OSError:
                 break
-            try:
-                msgs = self._parser(addr).parse_buffer(data) or []
-            except Exception:
-                self.bad_datagrams += 1
-                continue
+            msgs, bad = parse_datagram(self._rx, data)
+            self.bad_datagrams += bad
             for msg in msgs:
-                if msg.get_type() == "BAD_DATA":
-                    self.bad_datagrams += 1
-                    continue
                 sysid = msg.get_srcSystem()
                 if msg.get_srcComponent() != AUTOPILOT_COMPID or not 1 <= sysid <= 244:
                     continue

@@ -48,6 +48,39 @@ os.environ.setdefault("MAVLINK20", "1")
 # imported after MAVLINK20 is set, so mavutil (if imported later) agrees on MAVLink 2
 from pymavlink.dialects.v20 import common as mavlink2
 
+# ---------------------------------------------------------------- datagrams
+
+
+def new_parser(sysid: int = 0, compid: int = 0) -> mavlink2.MAVLink:
+    """A MAVLink 2 packer/parser that skips garbage instead of raising on it."""
+    parser = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    parser.robust_parsing = True
+    return parser
+
+
+def parse_datagram(
+    parser: mavlink2.MAVLink, data: bytes
+) -> tuple[list[mavlink2.MAVLink_message], bool]:
+    """The whole frames in one UDP datagram, and whether anything in it was bad.
+
+    Over UDP a datagram carries whole frames, so the parser starts each datagram
+    empty: a garbage datagram whose bogus header announces a long frame must not
+    swallow the valid frames of the next datagrams (it did, under fuzzing).
+    """
+    try:
+        msgs = parser.parse_buffer(data) or []
+        bad = False
+    except Exception:  # pymavlink raises several types on garbage
+        msgs, bad = [], True
+    good = [msg for msg in msgs if msg.get_type() != "BAD_DATA"]
+    bad = bad or len(good) != len(msgs) or not good or parser.buf_len() > 0
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = mavlink2.HEADER_LEN_V1 + 2
+    parser.have_prefix_error = False
+    return good, bad
+
+
 # ---------------------------------------------------------------- ids
 
 AUTOPILOT_COMPID: Final = 1  # MAV_COMP_ID_AUTOPILOT1: MAVSDK's first_autopilot() needs it

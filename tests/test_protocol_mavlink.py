@@ -26,6 +26,7 @@ from protocol.mavlink import (
     mavlink2,
     mavsdk_flight_mode,
     mode_name,
+    new_parser,
     param_bytes,
     param_decode,
     param_encode,
@@ -33,6 +34,7 @@ from protocol.mavlink import (
     param_set_message,
     param_value_bytes,
     param_value_message,
+    parse_datagram,
     px4_custom_mode,
     px4_mode_from_do_set_mode,
 )
@@ -364,3 +366,23 @@ def test_param_refusals() -> None:
         param_decode(b"\x00\x00\x00", INT32)
     with pytest.raises(ValueError):
         param_value_message("NAME_TOO_LONG_FOR_MAV", 1, INT32, 1, 0)
+
+
+def test_a_garbage_datagram_cannot_swallow_the_next_frames() -> None:
+    """A bogus MAVLink 2 header announcing 255 bytes must not eat later datagrams."""
+    tx, rx = new_parser(7, 1), new_parser()
+    frame = m.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3).pack(tx)
+    msgs, bad = parse_datagram(rx, bytes([0xFD, 255, 0, 0, 0, 1, 1, 0, 0, 0]))
+    assert msgs == [] and bad
+    msgs, bad = parse_datagram(rx, frame)
+    assert [x.get_type() for x in msgs] == ["HEARTBEAT"] and not bad
+    assert msgs[0].get_srcSystem() == 7
+
+
+@settings(max_examples=300)
+@given(st.binary(min_size=0, max_size=400))
+def test_random_datagrams_never_raise_and_leave_the_parser_clean(junk: bytes) -> None:
+    tx, rx = new_parser(3, 1), new_parser()
+    parse_datagram(rx, junk)
+    msgs, bad = parse_datagram(rx, m.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3).pack(tx))
+    assert len(msgs) == 1 and not bad

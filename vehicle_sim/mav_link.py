@@ -11,7 +11,7 @@ from __future__ import annotations
 import socket
 from typing import Any
 
-from protocol.mavlink import mavlink2
+from protocol.mavlink import new_parser, parse_datagram
 
 MAX_PEERS = 4
 """Learned reply addresses kept per link (a flood from many ports cannot grow it)."""
@@ -28,8 +28,7 @@ class UdpMavLink:
         self.remote = remote
         # the configured remote plus the few addresses that talked to us last
         self.peers: list[tuple[str, int]] = [remote]
-        self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
-        self.mav.robust_parsing = True
+        self.mav = new_parser(sysid, compid)
         self.bad_datagrams = 0
         self.sent = 0
 
@@ -55,13 +54,8 @@ class UdpMavLink:
                 return out
             except OSError:
                 return out
-            try:
-                msgs = self.mav.parse_buffer(data) or []
-            except Exception:  # pymavlink raises several types on garbage
-                self.bad_datagrams += 1
-                continue
-            good = [m for m in msgs if m.get_type() != "BAD_DATA"]
-            if len(good) != len(msgs) or not good:
+            good, bad = parse_datagram(self.mav, data)
+            if bad:
                 self.bad_datagrams += 1
             if good and addr not in self.peers:
                 self.peers.append(addr)
