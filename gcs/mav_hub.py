@@ -25,6 +25,7 @@ from protocol.mavlink import (
 )
 
 m = mavlink2
+RCVBUF_BYTES = 4 << 20
 HEARTBEAT_TIMEOUT_S = 3.0
 
 
@@ -52,6 +53,9 @@ class MavHub:
 
     def __post_init__(self) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        # a fleet's telemetry piles up between two reads (up to ~8 datagrams a
+        # tick per vehicle): ask for a large buffer (the kernel caps it at rmem_max)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
         self.sock.bind(self.bind)
         self.sock.setblocking(False)
         self.mav = new_parser(GCS_SYSID, GCS_COMPID)

@@ -34,7 +34,7 @@ from gcs.recorder import TelemetryRecorder
 from protocol import keys, payloads
 from protocol.mavlink import mavlink2
 from protocol.ports import PortPlan
-from protocol.session import WakingSubscriber, open_session, router_config
+from protocol.session import Mailbox, open_session, router_config
 from vehicle_sim.scenario import Scenario
 
 m = mavlink2
@@ -56,7 +56,6 @@ class GroundStation:
     clock: Callable[[], float] = time.monotonic
     log: Callable[[str], None] = print
     states: dict[int, dict[int, payloads.VehicleState]] = field(default_factory=dict)
-    done: dict[int, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         n = self.scenario.n_vehicles
@@ -84,8 +83,8 @@ class GroundStation:
             )
             for ob in self.scenario.obstacles
         }
-        self.state_sub = WakingSubscriber(self.session, keys.vehicle_state_any(f))
-        self.done_sub = WakingSubscriber(self.session, keys.tick_done_any(f))
+        self.mailbox = Mailbox(self.session)
+        self.mailbox.subscribe("state", keys.vehicle_state_any(f))
         self.rejected = 0
         self.mission_t0: float | None = None
         """Real time: CLOCK_MONOTONIC at mission time 0 (None in lockstep)."""
@@ -111,20 +110,13 @@ class GroundStation:
         if self.mission_t0 is not None:
             self._publish_leader_if_due()
         self.hub.poll()
-        for data in self.state_sub.drain():
+        for _, _, data in self.mailbox.drain():
             try:
                 st = payloads.decode(data, payloads.VehicleState)
             except payloads.PayloadError:
                 self.rejected += 1
                 continue
             self.states.setdefault(st.vid, {})[st.tick] = st
-        for data in self.done_sub.drain():
-            try:
-                d = payloads.decode(data, payloads.TickDone)
-            except payloads.PayloadError:
-                self.rejected += 1
-                continue
-            self.done[d.vid] = max(self.done.get(d.vid, -1), d.tick)
 
     def _wait(self, ready: Callable[[], bool], timeout_s: float, what: str) -> None:
         deadline = self.clock() + timeout_s
@@ -135,7 +127,7 @@ class GroundStation:
             self.poll()
 
     def _fds(self) -> list[int]:
-        return [self.hub.fileno(), self.state_sub.fileno(), self.done_sub.fileno()]
+        return [self.hub.fileno(), self.mailbox.fileno()]
 
     def _pause(self, seconds: float) -> None:
         """Keep the links serviced for a moment."""
@@ -285,7 +277,10 @@ class GroundStation:
         )
         next_progress = 0.0
         while self.mission_time_s() < scn.duration_s:
-            select.select(self._fds(), [], [], 0.005)
+            # one wake-up per leader period (and a few between): what arrived
+            # meanwhile waits in the socket buffers and is taken in in one batch
+            until_leader_s = (self._next_leader_s - self.mission_time_s()) / speed
+            time.sleep(min(max(until_leader_s, 0.0), 0.01))
             self.poll()
             for v in self.states.values():  # memory stays flat
                 if len(v) > 4:
@@ -366,7 +361,8 @@ class GroundStation:
         )
 
     def _tick(self, k: int) -> None:
-        """Publish tick k and wait until every vehicle has stepped it."""
+        """Publish tick k and wait until every vehicle has stepped it (its state
+        of tick k + 1 has arrived)."""
         n = self.scenario.n_vehicles
         t_k = k * self.scenario.vehicle.rates.control_dt_s
         agents = tuple(
@@ -376,10 +372,7 @@ class GroundStation:
         tick = payloads.ClockTick(tick=k, t_s=t_k, leader=self._leader_payload(t_k), agents=agents)
         self.pubs["tick"].put(payloads.encode(tick))
         self._wait(
-            lambda: all(
-                self.done.get(v, -1) >= k and k + 1 in self.states.get(v, {})
-                for v in range(1, n + 1)
-            ),
+            lambda: all(k + 1 in self.states.get(v, {}) for v in range(1, n + 1)),
             30.0,
             f"tick {k} from every vehicle",
         )
@@ -388,5 +381,6 @@ class GroundStation:
 
     def close(self) -> None:
         self.hub.close()
+        self.mailbox.close()
         with contextlib.suppress(Exception):
             self.session.close()

@@ -5,12 +5,15 @@ who publishes them, so a process can be granted (or can subscribe to) exactly it
 subtree:
 
     swarm/<fleet>/leader/state              ground station: LeaderState
-    swarm/<fleet>/formation/config          ground station: FormationConfig
+    swarm/<fleet>/scenario/config           ground station: ScenarioConfig
+    swarm/<fleet>/proximity                 ground station: Proximity (real time)
     swarm/<fleet>/obstacle/mesh/<name>      ground station: ObstacleMesh (one per obstacle)
     swarm/<fleet>/obstacle/poses            ground station: ObstaclePoses (all obstacles)
     swarm/<fleet>/clock/tick                ground station: ClockTick (lockstep)
     swarm/<fleet>/vehicle/<vid>/state       vehicle <vid>: VehicleState
-    swarm/<fleet>/vehicle/<vid>/tick_done   vehicle <vid>: TickDone (lockstep)
+
+In lockstep a vehicle's VehicleState of tick k+1 also tells the ground station that
+the vehicle has finished tick k; there is no separate "tick done" message.
 
 Everything a vehicle publishes lives under `swarm/<fleet>/vehicle/<vid>/`, so
 `swarm/<fleet>/vehicle/3/**` is all of vehicle 3. Vehicle ids are written in decimal
@@ -35,7 +38,7 @@ FLEET_NAME_MAX = 32
 OBSTACLE_NAME_MAX = 64
 
 _NAME_CHARS = re.compile(r"[a-z0-9_-]+")
-_VEHICLE_KEY = re.compile(r"swarm/[a-z0-9_-]{1,32}/vehicle/([1-9][0-9]{0,2})/(?:state|tick_done)")
+_VEHICLE_KEY = re.compile(r"swarm/[a-z0-9_-]{1,32}/vehicle/([1-9][0-9]{0,2})/state")
 
 
 def _check_name(what: str, name: object, max_len: int) -> str:
@@ -86,11 +89,6 @@ def vehicle_state_any(fleet: str) -> str:
     return f"{_fleet_prefix(fleet)}/vehicle/*/state"
 
 
-def formation_config(fleet: str) -> str:
-    """Key of the formation configuration (FormationConfig)."""
-    return f"{_fleet_prefix(fleet)}/formation/config"
-
-
 def scenario_config(fleet: str) -> str:
     """Key of the scenario configuration (ScenarioConfig)."""
     return f"{_fleet_prefix(fleet)}/scenario/config"
@@ -121,18 +119,8 @@ def clock_tick(fleet: str) -> str:
     return f"{_fleet_prefix(fleet)}/clock/tick"
 
 
-def tick_done(fleet: str, vid: int) -> str:
-    """Key on which one vehicle reports a finished tick (TickDone)."""
-    return f"{_fleet_prefix(fleet)}/vehicle/{check_vid(vid)}/tick_done"
-
-
-def tick_done_any(fleet: str) -> str:
-    """Wildcard matching every vehicle's tick_done key of the fleet."""
-    return f"{_fleet_prefix(fleet)}/vehicle/*/tick_done"
-
-
 def parse_vehicle_id(key: object) -> int | None:
-    """The vehicle id in a concrete vehicle_state or tick_done key, else None.
+    """The vehicle id in a concrete vehicle_state key (`.../vehicle/<vid>/state`), else None.
 
     Accepts a str or anything whose `str()` is the key (a `zenoh.KeyExpr`). Returns
     None for wildcards, other keys, invalid fleet names, leading zeros and ids

@@ -16,7 +16,7 @@ outside 1..250, a mesh index outside its vertex list. Building one raises
 `PayloadError`; `decode` turns every way a byte string can be wrong into
 `PayloadError` (never another exception), whose `reason` is one of `REASONS`.
 Vectors given as lists or numpy arrays are stored as tuples of Python floats (ints
-as floats), and lists of entries (`offsets_enu_m`, `poses`, ...) as tuples, so a
+as floats), and lists of entries (`poses`, `agents`, ...) as tuples, so a
 payload is immutable and what is encoded compares equal after decoding.
 
     data = encode(LeaderState(t_s=1.0, pos_enu_m=(0, 0, 2), ...))
@@ -39,12 +39,10 @@ from protocol.keys import OBSTACLE_NAME_MAX, VID_MAX, VID_MIN, check_obstacle_na
 SCHEMA_VERSION: Final = 1
 QUAT_NORM_TOLERANCE: Final = 1e-3
 MODE_NAME_MAX: Final = 32
-GAIN_NAME_MAX: Final = 64
 INT_MAX: Final = 2**63 - 1  # counters fit a signed 64-bit int in every language
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
-GainValue = float | str | bool
 
 REASONS: Final = ("size", "msgpack", "type", "schema", "fields", "non_finite", "value")
 
@@ -71,6 +69,8 @@ def _set(obj: msgspec.Struct, name: str, value: object) -> None:
 
 
 def _real(where: str, x: object) -> float:
+    if type(x) is float and x - x == 0.0:  # fast path: a finite float (inf - inf is nan)
+        return x
     if isinstance(x, bool) or not isinstance(x, numbers.Real):
         raise PayloadError("fields", f"{where} must be a number, got {type(x).__name__}")
     f = float(x)
@@ -79,14 +79,10 @@ def _real(where: str, x: object) -> float:
     return f
 
 
-def _nonneg_real(where: str, x: object) -> float:
-    f = _real(where, x)
-    if f < 0.0:
-        raise PayloadError("value", f"{where} is {f!r}; it must be >= 0")
-    return f
-
-
 def _vector(where: str, v: object, n: int) -> tuple[float, ...]:
+    # fast path, what a decoder hands over: a tuple of n finite floats
+    if type(v) is tuple and len(v) == n and all(type(c) is float and c - c == 0.0 for c in v):
+        return v
     if isinstance(v, str | bytes):
         raise PayloadError("fields", f"{where} must be a sequence of {n} numbers")
     try:
@@ -98,6 +94,15 @@ def _vector(where: str, v: object, n: int) -> tuple[float, ...]:
     if len(items) != n:
         raise PayloadError("fields", f"{where} has {len(items)} components, expected {n}")
     return tuple(_real(f"{where}[{k}]", c) for k, c in enumerate(items))
+
+
+def _is_finite_vec3(v: object) -> bool:
+    """The decoder's shape of a valid Vec3, checked without building messages."""
+    return type(v) is tuple and len(v) == 3 and all(type(c) is float and c - c == 0.0 for c in v)
+
+
+def _is_vid(x: object) -> bool:
+    return type(x) is int and VID_MIN <= x <= VID_MAX
 
 
 def _vec3(where: str, v: object) -> Vec3:
@@ -230,78 +235,6 @@ class VehicleState(_Payload, frozen=True, kw_only=True):
         _text(f"{n}.mode", self.mode, MODE_NAME_MAX)
 
 
-class FormationConfig(_Payload, frozen=True, kw_only=True):
-    """The formation from `phase_start_s` on: slots, topology and gains.
-
-    `offsets_enu_m`: (vid, offset l_i from the leader); every vehicle of the
-    formation appears once. `leader_weights`: (vid, a_i0), vehicles that hear the
-    leader. `adjacency`: (i, j, a_ij), vehicle i hears vehicle j with weight a_ij
-    (i != j). Weights are finite and >= 0; every vid they name has an offset.
-    `gains`: named scalar gains, e.g. {"beta": 3.0, "profile": "paper_bump"}.
-    Whether the leader reaches every vehicle is `vehicle_sim.topology`'s check.
-    """
-
-    t_s: float
-    phase_start_s: float
-    offsets_enu_m: Sequence[tuple[int, Vec3]]
-    leader_weights: Sequence[tuple[int, float]]
-    adjacency: Sequence[tuple[int, int, float]]
-    gains: dict[str, GainValue]
-
-    def __post_init__(self) -> None:
-        n = "FormationConfig"
-        _check_schema(n, self.schema)
-        _set(self, "t_s", _real(f"{n}.t_s", self.t_s))
-        _set(self, "phase_start_s", _real(f"{n}.phase_start_s", self.phase_start_s))
-
-        offsets: list[tuple[int, Vec3]] = []
-        for k, item in enumerate(_sequence(f"{n}.offsets_enu_m", self.offsets_enu_m)):
-            w = f"{n}.offsets_enu_m[{k}]"
-            vid, off = _pair(w, item, 2)
-            offsets.append((_vid(f"{w}.vid", vid), _vec3(f"{w}.offset", off)))
-        if not offsets:
-            raise PayloadError("value", f"{n}.offsets_enu_m is empty")
-        members = _unique(f"{n}.offsets_enu_m", [v for v, _ in offsets])
-
-        weights: list[tuple[int, float]] = []
-        for k, item in enumerate(_sequence(f"{n}.leader_weights", self.leader_weights)):
-            w = f"{n}.leader_weights[{k}]"
-            vid, a = _pair(w, item, 2)
-            weights.append((_member(f"{w}.vid", vid, members), _nonneg_real(f"{w}.weight", a)))
-        _unique(f"{n}.leader_weights", [v for v, _ in weights])
-
-        edges: list[tuple[int, int, float]] = []
-        for k, item in enumerate(_sequence(f"{n}.adjacency", self.adjacency)):
-            w = f"{n}.adjacency[{k}]"
-            i, j, a = _pair(w, item, 3)
-            i, j = _member(f"{w}.i", i, members), _member(f"{w}.j", j, members)
-            if i == j:
-                raise PayloadError("value", f"{w} is a self-loop on vehicle {i}")
-            edges.append((i, j, _nonneg_real(f"{w}.weight", a)))
-        _unique(f"{n}.adjacency", [(i, j) for i, j, _ in edges])
-
-        if not isinstance(self.gains, dict):
-            raise PayloadError("fields", f"{n}.gains must be a dict")
-        gains: dict[str, GainValue] = {}
-        for key, value in self.gains.items():
-            _text(f"{n}.gains key", key, GAIN_NAME_MAX)
-            if isinstance(value, bool | str):
-                gains[key] = value
-            else:
-                gains[key] = _real(f"{n}.gains[{key!r}]", value)
-        _set(self, "offsets_enu_m", tuple(offsets))
-        _set(self, "leader_weights", tuple(weights))
-        _set(self, "adjacency", tuple(edges))
-        _set(self, "gains", gains)
-
-
-def _pair(where: str, item: object, n: int) -> tuple[Any, ...]:
-    t = _sequence(where, item)
-    if len(t) != n:
-        raise PayloadError("fields", f"{where} has {len(t)} entries, expected {n}")
-    return t
-
-
 def _unique(where: str, keys: list[Any]) -> set[Any]:
     seen: set[Any] = set()
     for key in keys:
@@ -309,13 +242,6 @@ def _unique(where: str, keys: list[Any]) -> set[Any]:
             raise PayloadError("value", f"{where} names {key!r} twice")
         seen.add(key)
     return seen
-
-
-def _member(where: str, vid: object, members: set[Any]) -> int:
-    v = _vid(where, vid)
-    if v not in members:
-        raise PayloadError("value", f"{where} is vehicle {v}, which has no offset")
-    return v
 
 
 class ObstacleMesh(_Payload, frozen=True, kw_only=True):
@@ -460,6 +386,15 @@ def _agents(where: str, v: object) -> tuple[tuple[int, Vec3, Vec3], ...]:
     items = _sequence(where, v)
     out = []
     for k, item in enumerate(items):
+        if (
+            type(item) is tuple
+            and len(item) == 3
+            and _is_vid(item[0])
+            and _is_finite_vec3(item[1])
+            and _is_finite_vec3(item[2])
+        ):
+            out.append(item)
+            continue
         row = _sequence(f"{where}[{k}]", item)
         if len(row) != 3:
             raise PayloadError("fields", f"{where}[{k}] must be (vid, position, velocity)")
@@ -478,6 +413,9 @@ def _positions(where: str, v: object) -> tuple[tuple[int, Vec3], ...]:
     items = _sequence(where, v)
     out = []
     for k, item in enumerate(items):
+        if type(item) is tuple and len(item) == 2 and _is_vid(item[0]) and _is_finite_vec3(item[1]):
+            out.append(item)
+            continue
         pair = _sequence(f"{where}[{k}]", item)
         if len(pair) != 2:
             raise PayloadError("fields", f"{where}[{k}] must be (vid, position)")
@@ -557,18 +495,6 @@ class ScenarioConfig(_Payload, frozen=True, kw_only=True):
         _set(self, "obstacle_names", names)
 
 
-class TickDone(_Payload, frozen=True, kw_only=True):
-    """Lockstep: vehicle `vid` has finished tick `tick` and published its state."""
-
-    vid: int
-    tick: int
-
-    def __post_init__(self) -> None:
-        _check_schema("TickDone", self.schema)
-        _set(self, "vid", _vid("TickDone.vid", self.vid))
-        _set(self, "tick", _count("TickDone.tick", self.tick))
-
-
 # ---------------------------------------------------------------- encode / decode
 
 KIB: Final = 1024
@@ -577,10 +503,8 @@ MAX_BYTES: Final[dict[type[msgspec.Struct], int]] = {
     VehicleState: 4 * KIB,
     ClockTick: 16 * KIB,
     Proximity: 16 * KIB,
-    TickDone: 4 * KIB,
     ScenarioConfig: 64 * KIB,
-    # grows with the fleet / the number of obstacles (about 170 bytes a pose)
-    FormationConfig: 64 * KIB,
+    # grows with the number of obstacles (about 170 bytes a pose)
     ObstaclePoses: 64 * KIB,
     ObstacleMesh: 8 * KIB * KIB,
 }
@@ -662,7 +586,6 @@ __all__ = [
     "REASONS",
     "SCHEMA_VERSION",
     "ClockTick",
-    "FormationConfig",
     "LeaderState",
     "ObstacleMesh",
     "ObstaclePose",
@@ -670,7 +593,6 @@ __all__ = [
     "PayloadError",
     "Proximity",
     "ScenarioConfig",
-    "TickDone",
     "VehicleState",
     "decode",
     "encode",

@@ -55,49 +55,65 @@ def open_session(
             time.sleep(0.2)
 
 
-class WakingSubscriber:
-    """A zenoh subscriber whose arrivals also wake `select()`.
+class Mailbox:
+    """Zenoh subscribers that feed one queue and wake `select()` through one pipe.
 
-    zenoh delivers on its own threads; the callback only appends the payload
-    bytes to a thread-safe queue and writes one byte to a pipe, so a
-    single-threaded loop can wait on MAVLink sockets and zenoh together, with
-    no polling interval in the way (this is what makes lockstep fast).
+    zenoh delivers on its own threads; each callback only appends (tag, arrival
+    CLOCK_MONOTONIC time, payload bytes) to a thread-safe queue and writes one
+    byte to a pipe, so a single-threaded loop can wait on MAVLink sockets and
+    zenoh together with no polling interval in the way (this is what makes
+    lockstep fast), and takes in everything with one `drain()`, whatever the
+    number of keys. Decoding is the owner's business (protocol.payloads).
     """
 
-    def __init__(self, session: zenoh.Session, key: str) -> None:
-        self._queue: queue.SimpleQueue[tuple[float, bytes]] = queue.SimpleQueue()
+    def __init__(self, session: zenoh.Session) -> None:
+        self.session = session
+        self._queue: queue.SimpleQueue[tuple[str, float, bytes]] = queue.SimpleQueue()
         self._r, self._w = os.pipe()
         os.set_blocking(self._r, False)
         os.set_blocking(self._w, False)
-        self._sub = session.declare_subscriber(key, self._on_sample)
+        self._subs: dict[str, zenoh.Subscriber[None]] = {}
 
-    def _on_sample(self, sample: zenoh.Sample) -> None:
-        self._queue.put((time.monotonic(), sample.payload.to_bytes()))
-        with contextlib.suppress(BlockingIOError, OSError):
-            os.write(self._w, b"\0")
+    def subscribe(self, tag: str, key: str) -> None:
+        """Deliver samples on `key` (a key expression) under `tag`."""
+        self.unsubscribe(tag)
+        put, w = self._queue.put, self._w
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            put((tag, time.monotonic(), sample.payload.to_bytes()))
+            with contextlib.suppress(BlockingIOError, OSError):
+                os.write(w, b"\0")
+
+        self._subs[tag] = self.session.declare_subscriber(key, on_sample)
+
+    def unsubscribe(self, tag: str) -> None:
+        sub = self._subs.pop(tag, None)
+        if sub is not None:
+            with contextlib.suppress(Exception):
+                sub.undeclare()
+
+    def tags(self) -> list[str]:
+        return list(self._subs)
 
     def fileno(self) -> int:
         return self._r
 
-    def drain(self) -> list[bytes]:
+    def drain(self) -> list[tuple[str, float, bytes]]:
         """Everything that arrived since the last call, oldest first."""
-        return [data for _, data in self.drain_stamped()]
-
-    def drain_stamped(self) -> list[tuple[float, bytes]]:
-        """The same with the CLOCK_MONOTONIC time each sample arrived."""
         with contextlib.suppress(BlockingIOError, OSError):
-            while os.read(self._r, 4096):
+            while os.read(self._r, 65536):
                 pass
         out = []
+        get = self._queue.get_nowait
         while True:
             try:
-                out.append(self._queue.get_nowait())
+                out.append(get())
             except queue.Empty:
                 return out
 
-    def undeclare(self) -> None:
-        with contextlib.suppress(Exception):
-            self._sub.undeclare()
+    def close(self) -> None:
+        for tag in list(self._subs):
+            self.unsubscribe(tag)
         for fd in (self._r, self._w):
             with contextlib.suppress(OSError):
                 os.close(fd)

@@ -20,29 +20,28 @@ def all_concrete(fleet: str) -> list[str]:
         keys.leader_state(fleet),
         keys.vehicle_state(fleet, 1),
         keys.vehicle_state(fleet, 250),
-        keys.formation_config(fleet),
+        keys.scenario_config(fleet),
+        keys.proximity(fleet),
         keys.obstacle_mesh(fleet, "rock"),
         keys.obstacle_poses(fleet),
         keys.clock_tick(fleet),
-        keys.tick_done(fleet, 7),
     ]
 
 
 def all_wildcards(fleet: str) -> list[str]:
-    return [keys.vehicle_state_any(fleet), keys.obstacle_mesh_any(fleet), keys.tick_done_any(fleet)]
+    return [keys.vehicle_state_any(fleet), keys.obstacle_mesh_any(fleet)]
 
 
 def test_layout_is_the_documented_one() -> None:
     assert keys.leader_state(FLEET) == "swarm/alpha-1/leader/state"
     assert keys.vehicle_state(FLEET, 3) == "swarm/alpha-1/vehicle/3/state"
     assert keys.vehicle_state_any(FLEET) == "swarm/alpha-1/vehicle/*/state"
-    assert keys.formation_config(FLEET) == "swarm/alpha-1/formation/config"
+    assert keys.scenario_config(FLEET) == "swarm/alpha-1/scenario/config"
+    assert keys.proximity(FLEET) == "swarm/alpha-1/proximity"
     assert keys.obstacle_mesh(FLEET, "arch_2") == "swarm/alpha-1/obstacle/mesh/arch_2"
     assert keys.obstacle_mesh_any(FLEET) == "swarm/alpha-1/obstacle/mesh/*"
     assert keys.obstacle_poses(FLEET) == "swarm/alpha-1/obstacle/poses"
     assert keys.clock_tick(FLEET) == "swarm/alpha-1/clock/tick"
-    assert keys.tick_done(FLEET, 12) == "swarm/alpha-1/vehicle/12/tick_done"
-    assert keys.tick_done_any(FLEET) == "swarm/alpha-1/vehicle/*/tick_done"
 
 
 def test_zenoh_accepts_every_key_as_canonical() -> None:
@@ -59,7 +58,6 @@ def test_wildcards_intersect_exactly_their_concrete_keys() -> None:
             keys.vehicle_state(FLEET, 250),
         },
         keys.obstacle_mesh_any(FLEET): {keys.obstacle_mesh(FLEET, "rock")},
-        keys.tick_done_any(FLEET): {keys.tick_done(FLEET, 7)},
     }
     for wildcard, members in pairs.items():
         w = zenoh.KeyExpr(wildcard)
@@ -77,7 +75,6 @@ def test_two_fleets_never_intersect() -> None:
 def test_one_vehicle_subtree_holds_all_it_publishes() -> None:
     subtree = zenoh.KeyExpr(f"swarm/{FLEET}/vehicle/5/**")
     assert subtree.includes(zenoh.KeyExpr(keys.vehicle_state(FLEET, 5)))
-    assert subtree.includes(zenoh.KeyExpr(keys.tick_done(FLEET, 5)))
     assert not subtree.intersects(zenoh.KeyExpr(keys.vehicle_state(FLEET, 50)))
 
 
@@ -100,8 +97,6 @@ def test_fleet_name_limits() -> None:
 def test_bad_vehicle_ids_are_refused(vid: object) -> None:
     with pytest.raises(ValueError, match="vehicle id"):
         keys.vehicle_state(FLEET, vid)  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="vehicle id"):
-        keys.tick_done(FLEET, vid)  # type: ignore[arg-type]
 
 
 def test_obstacle_names() -> None:
@@ -114,11 +109,12 @@ def test_obstacle_names() -> None:
 def test_parse_vehicle_id() -> None:
     for vid in (1, 9, 10, 99, 100, 250):
         assert keys.parse_vehicle_id(keys.vehicle_state(FLEET, vid)) == vid
-        assert keys.parse_vehicle_id(keys.tick_done("other", vid)) == vid
-        assert keys.parse_vehicle_id(zenoh.KeyExpr(keys.tick_done(FLEET, vid))) == vid
+        assert keys.parse_vehicle_id(keys.vehicle_state("other", vid)) == vid
+        assert keys.parse_vehicle_id(zenoh.KeyExpr(keys.vehicle_state(FLEET, vid))) == vid
     for key in [
         keys.vehicle_state_any(FLEET),
-        keys.tick_done_any(FLEET),
+        keys.clock_tick(FLEET),
+        "swarm/alpha-1/vehicle/3/tick_done",
         keys.leader_state(FLEET),
         keys.obstacle_mesh(FLEET, "rock"),
         "swarm/alpha-1/vehicle/0/state",

@@ -18,13 +18,11 @@ from protocol.payloads import (
     REASONS,
     SCHEMA_VERSION,
     ClockTick,
-    FormationConfig,
     LeaderState,
     ObstacleMesh,
     ObstaclePose,
     ObstaclePoses,
     PayloadError,
-    TickDone,
     VehicleState,
     decode,
     encode,
@@ -52,14 +50,6 @@ VEHICLE = VehicleState(
     landed=False,
     mode="Offboard",
 )
-FORMATION = FormationConfig(
-    t_s=50.0,
-    phase_start_s=50.0,
-    offsets_enu_m=[(1, (0.0, 1.0, 0.0)), (2, (0.0, 0.0, 0.0)), (3, (0.0, -1.0, 0.0))],
-    leader_weights=[(2, 1.0)],
-    adjacency=[(1, 2, 1.0), (3, 2, 0.5), (2, 3, 1.0)],
-    gains={"beta": 3.0, "profile": "paper_bump", "leader_feedforward": False},
-)
 TETRA_V = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
 TETRA_F = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]
 MESH = obstacle_mesh_from_arrays("rock", TETRA_V, TETRA_F)
@@ -75,8 +65,7 @@ POSES = ObstaclePoses(
     ],
 )
 TICK = ClockTick(tick=1250, t_s=12.5, leader=LEADER)
-DONE = TickDone(vid=3, tick=1250)
-SAMPLES: list[msgspec.Struct] = [LEADER, VEHICLE, FORMATION, MESH, POSES, TICK, DONE]
+SAMPLES: list[msgspec.Struct] = [LEADER, VEHICLE, MESH, POSES, TICK]
 
 
 def raw(obj: Any) -> bytes:
@@ -148,7 +137,7 @@ def test_ints_and_numpy_values_are_stored_as_python_floats() -> None:
         vel_enu_mps=[0.6, 0, -0.0],  # type: ignore[arg-type]
         acc_enu_mps2=(0, 0.01, 0),
     )
-    assert isinstance(FORMATION.offsets_enu_m, tuple) and isinstance(POSES.poses, tuple)
+    assert isinstance(POSES.poses, tuple)
     assert all(type(c) is float for c in built.pos_enu_m + built.acc_enu_mps2)
     assert encode(built) == LEADER_GOLDEN
 
@@ -202,30 +191,6 @@ pose_sets = st.builds(
 )
 
 
-@st.composite
-def formations(draw: st.DrawFn) -> FormationConfig:
-    members = draw(st.lists(vids, min_size=1, max_size=8, unique=True))
-    weight = st.floats(0.0, 1e6)
-    heard = draw(st.lists(st.sampled_from(members), unique=True))
-    pairs = [(i, j) for i in members for j in members if i != j]
-    edges = draw(st.lists(st.sampled_from(pairs), unique=True)) if pairs else []
-    gains = draw(
-        st.dictionaries(
-            printable,
-            st.one_of(finite, st.booleans(), st.text(max_size=20)),
-            max_size=5,
-        )
-    )
-    return FormationConfig(
-        t_s=draw(finite),
-        phase_start_s=draw(finite),
-        offsets_enu_m=[(v, draw(vec3)) for v in members],
-        leader_weights=[(v, draw(weight)) for v in heard],
-        adjacency=[(i, j, draw(weight)) for i, j in edges],
-        gains=gains,
-    )
-
-
 @settings(max_examples=150, deadline=None)
 @given(leaders)
 def test_leader_state_round_trip(msg: LeaderState) -> None:
@@ -242,26 +207,16 @@ def test_vehicle_state_round_trip(msg: VehicleState) -> None:
 
 
 @settings(max_examples=100, deadline=None)
-@given(formations())
-def test_formation_config_round_trip(msg: FormationConfig) -> None:
-    assert decode(encode(msg), FormationConfig) == msg
-
-
-@settings(max_examples=100, deadline=None)
 @given(pose_sets)
 def test_obstacle_poses_round_trip(msg: ObstaclePoses) -> None:
     assert decode(encode(msg), ObstaclePoses) == msg
 
 
 @settings(max_examples=100, deadline=None)
-@given(counts, finite, leaders, vids)
-def test_clock_tick_and_tick_done_round_trip(
-    tick: int, t_s: float, leader: LeaderState, vid: int
-) -> None:
+@given(counts, finite, leaders)
+def test_clock_tick_round_trip(tick: int, t_s: float, leader: LeaderState) -> None:
     msg = ClockTick(tick=tick, t_s=t_s, leader=leader)
     assert decode(encode(msg), ClockTick) == msg
-    done = TickDone(vid=vid, tick=tick)
-    assert decode(encode(done), TickDone) == done
 
 
 @settings(max_examples=30, deadline=None)
@@ -288,10 +243,10 @@ def test_every_sample_round_trips() -> None:
 
 
 def test_size_limits() -> None:
-    small = (LeaderState, VehicleState, TickDone)
+    small = (LeaderState, VehicleState)
     assert all(MAX_BYTES[t] == 4096 for t in small)
     assert MAX_BYTES[ClockTick] == 16384  # carries one position per vehicle
-    assert MAX_BYTES[FormationConfig] == 65536
+    assert MAX_BYTES[ObstaclePoses] == 65536
     assert MAX_BYTES[ObstacleMesh] == 8 * 1024 * 1024
 
 
@@ -326,10 +281,6 @@ def test_refuses_oversized_payloads() -> None:
     with pytest.raises(PayloadError, match="over its 65536-byte limit") as info:
         encode(big)
     assert info.value.reason == "size"
-    with pytest.raises(PayloadError, match="limit"):
-        encode(
-            FormationConfig(**{**msgspec.structs.asdict(FORMATION), "gains": {"x": "y" * 70000}})
-        )
 
 
 def test_refuses_malformed_msgpack() -> None:
@@ -415,15 +366,6 @@ def test_refuses_non_finite_floats_anywhere(bad: float) -> None:
     p = as_dict(POSES)
     p["poses"][1]["yaw_rate_radps"] = bad
     refused(raw(p), ObstaclePoses, "non_finite", "yaw_rate_radps")
-    f = as_dict(FORMATION)
-    f["offsets_enu_m"][1][1][0] = bad
-    refused(raw(f), FormationConfig, "non_finite", r"offsets_enu_m\[1\]")
-    f = as_dict(FORMATION)
-    f["gains"]["beta"] = bad
-    refused(raw(f), FormationConfig, "non_finite", "beta")
-    f = as_dict(FORMATION)
-    f["adjacency"][0][2] = bad
-    refused(raw(f), FormationConfig, "non_finite", "adjacency")
     vertices = np.array(TETRA_V)
     vertices[2, 1] = bad
     m = {**as_dict(MESH), "vertices_m": vertices.astype("<f8").tobytes()}
@@ -444,11 +386,7 @@ def test_refuses_quaternions_off_unit_norm() -> None:
 def test_refuses_vehicle_ids_out_of_range() -> None:
     for bad in (0, 251, -3, 2**40):
         refused(raw({**as_dict(VEHICLE), "vid": bad}), VehicleState, "value", "1..250")
-        refused(raw({**as_dict(DONE), "vid": bad}), TickDone, "value", "1..250")
-        f = as_dict(FORMATION)
-        f["offsets_enu_m"][0][0] = bad
-        refused(raw(f), FormationConfig, "value", "1..250")
-    refused(raw({**as_dict(DONE), "tick": -1}), TickDone, "value", "tick")
+    refused(raw({**as_dict(VEHICLE), "tick": -1}), VehicleState, "value", "tick")
 
 
 def test_refuses_mesh_indices_and_sizes_that_do_not_fit() -> None:
@@ -471,27 +409,6 @@ def test_refuses_mesh_indices_and_sizes_that_do_not_fit() -> None:
         obstacle_mesh_from_arrays("rock", TETRA_V, np.zeros((0, 3), dtype=int))
 
 
-def test_refuses_inconsistent_formations() -> None:
-    base = msgspec.structs.asdict(FORMATION)
-    cases: list[tuple[dict[str, Any], str]] = [
-        ({"offsets_enu_m": []}, "empty"),
-        ({"offsets_enu_m": [(1, (0, 0, 0)), (1, (1, 0, 0))]}, "names 1 twice"),
-        ({"leader_weights": [(9, 1.0)]}, "vehicle 9, which has no offset"),
-        ({"leader_weights": [(2, -1.0)]}, ">= 0"),
-        ({"leader_weights": [(2, 1.0), (2, 0.5)]}, "twice"),
-        ({"adjacency": [(2, 2, 1.0)]}, "self-loop"),
-        ({"adjacency": [(1, 2, 1.0), (1, 2, 0.5)]}, "twice"),
-        ({"adjacency": [(1, 7, 1.0)]}, "no offset"),
-        ({"gains": {"": 1.0}}, "gains key"),
-    ]
-    for change, match in cases:
-        with pytest.raises(PayloadError, match=match):
-            FormationConfig(**{**base, **change})
-        f = as_dict(FORMATION)
-        f.update(msgspec.to_builtins(change))
-        refused(raw(f), FormationConfig, "value", match)
-
-
 def test_refuses_duplicate_obstacle_names_and_bad_modes() -> None:
     p = as_dict(POSES)
     p["poses"][1]["name"] = "o1"
@@ -502,9 +419,9 @@ def test_refuses_duplicate_obstacle_names_and_bad_modes() -> None:
 
 def test_building_an_invalid_payload_fails_the_same_way() -> None:
     with pytest.raises(PayloadError, match=r"1\.\.250"):
-        TickDone(vid=0, tick=0)
+        msgspec.structs.replace(VEHICLE, vid=0)
     with pytest.raises(PayloadError, match="schema version 2"):
-        TickDone(vid=1, tick=0, schema=2)
+        msgspec.structs.replace(LEADER, schema=2)
     with pytest.raises(PayloadError, match="bool"):
         msgspec.structs.replace(VEHICLE, armed=1)
     with pytest.raises(PayloadError, match="norm"):

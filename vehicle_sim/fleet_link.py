@@ -1,8 +1,8 @@
 """A vehicle's zenoh side: what it publishes and the little it listens to.
 
-It publishes its own state (for its neighbours and the ground station) and,
-in lockstep, a TickDone after each tick. It subscribes only to what the
-vehicle of the paper knows: the scenario (formation schedule, topology,
+It publishes its own state, for its neighbours and the ground station (in
+lockstep, its state of tick k + 1 is also the report that tick k is done). It
+subscribes only to what the vehicle of the paper knows: the scenario (formation schedule, topology,
 gains), the obstacles (mesh data and motion, no file paths), the clock and
 leader (ClockTick in lockstep, LeaderState in real time), the positions of
 the vehicles around it (the ground station's proximity feed, standing in for
@@ -16,13 +16,12 @@ from __future__ import annotations
 
 from collections import defaultdict
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import zenoh
 
 from protocol import keys, payloads
-from protocol.session import WakingSubscriber
+from protocol.session import Mailbox
 from vehicle_sim.obstacles import Obstacle, ObstacleMotion
 from vehicle_sim.scenario import Scenario, ScenarioError, load_scenario_text
 
@@ -44,90 +43,84 @@ class FleetLink:
         self.neighbour_states: dict[int, dict[int, payloads.VehicleState]] = defaultdict(dict)
         self.latest_neighbour: dict[int, payloads.VehicleState] = {}
         self.ticks: list[payloads.ClockTick] = []
-        self._subs: dict[str, WakingSubscriber] = {
-            "config": WakingSubscriber(session, keys.scenario_config(fleet)),
-            "mesh": WakingSubscriber(session, keys.obstacle_mesh_any(fleet)),
-            "poses": WakingSubscriber(session, keys.obstacle_poses(fleet)),
-            "tick": WakingSubscriber(session, keys.clock_tick(fleet)),
-            "leader": WakingSubscriber(session, keys.leader_state(fleet)),
-            "proximity": WakingSubscriber(session, keys.proximity(fleet)),
-        }
-        self._neighbour_subs: dict[int, WakingSubscriber] = {}
+        self.mailbox = Mailbox(session)
+        for tag, key in (
+            ("config", keys.scenario_config(fleet)),
+            ("mesh", keys.obstacle_mesh_any(fleet)),
+            ("poses", keys.obstacle_poses(fleet)),
+            ("tick", keys.clock_tick(fleet)),
+            ("leader", keys.leader_state(fleet)),
+            ("proximity", keys.proximity(fleet)),
+        ):
+            self.mailbox.subscribe(tag, key)
+        self._neighbours: set[int] = set()
         block = zenoh.CongestionControl.BLOCK  # lockstep must not lose a message
         self._state_pub = session.declare_publisher(
             keys.vehicle_state(fleet, vid), congestion_control=block
         )
-        self._done_pub = session.declare_publisher(
-            keys.tick_done(fleet, vid), congestion_control=block
-        )
 
     # --- receiving ---------------------------------------------------------
-    def _drain(self, name: str, sub: WakingSubscriber, type_: type[Any]) -> list[Any]:
-        out: list[Any] = []
-        for data in sub.drain():
-            try:
-                out.append(payloads.decode(data, type_))
-            except payloads.PayloadError:
-                self.rejected[name] += 1
-        return out
-
     def fds(self) -> list[int]:
         """File descriptors that become readable when something arrives."""
-        return [s.fileno() for s in (*self._subs.values(), *self._neighbour_subs.values())]
+        return [self.mailbox.fileno()]
 
     def poll(self) -> None:
         """Take in everything that arrived since the last call (non-blocking)."""
-        for cfg in self._drain("config", self._subs["config"], payloads.ScenarioConfig):
+        for tag, arrived_mono_s, data in self.mailbox.drain():
+            try:
+                self._take(tag, arrived_mono_s, data)
+            except payloads.PayloadError:
+                self.rejected[tag] += 1
+
+    def _take(self, tag: str, arrived_mono_s: float, data: bytes) -> None:
+        if tag == "tick":
+            self.ticks.append(payloads.decode(data, payloads.ClockTick))
+        elif tag == "leader":
+            ls = payloads.decode(data, payloads.LeaderState)
+            self.leader = ls
+            self.leader_arrivals.append((arrived_mono_s, ls))
+        elif tag == "proximity":
+            self.proximity = payloads.decode(data, payloads.Proximity)
+        elif tag.startswith("vehicle/"):
+            j = int(tag.removeprefix("vehicle/"))
+            st = payloads.decode(data, payloads.VehicleState)
+            if st.vid != j:
+                self.rejected[tag] += 1
+                return
+            self.neighbour_states[j][st.tick] = st
+            self.latest_neighbour[j] = st
+            for k in [k for k in self.neighbour_states[j] if k < st.tick - 50]:
+                del self.neighbour_states[j][k]
+        elif tag == "config":
+            cfg = payloads.decode(data, payloads.ScenarioConfig)
             try:
                 scn = load_scenario_text(
                     cfg.toml_text, Path(f"<zenoh {self.fleet} config>"), with_obstacles=False
                 )
             except ScenarioError:
-                self.rejected["config"] += 1
-                continue
+                self.rejected[tag] += 1
+                return
             if scn.n_vehicles < self.vid:
-                self.rejected["config"] += 1
-                continue
+                self.rejected[tag] += 1
+                return
             self.scenario, self.method = scn, cfg.method
             self.obstacle_names = cfg.obstacle_names
             self._subscribe_neighbours(scn)
-        for mesh in self._drain("mesh", self._subs["mesh"], payloads.ObstacleMesh):
+        elif tag == "mesh":
+            mesh = payloads.decode(data, payloads.ObstacleMesh)
             self.meshes[mesh.name] = mesh
             self._obstacles = None
-        for poses in self._drain("poses", self._subs["poses"], payloads.ObstaclePoses):
-            self.poses = poses
+        elif tag == "poses":
+            self.poses = payloads.decode(data, payloads.ObstaclePoses)
             self._obstacles = None
-        self.ticks.extend(self._drain("tick", self._subs["tick"], payloads.ClockTick))
-        for arrived_mono_s, data in self._subs["leader"].drain_stamped():
-            try:
-                ls = payloads.decode(data, payloads.LeaderState)
-            except payloads.PayloadError:
-                self.rejected["leader"] += 1
-                continue
-            self.leader = ls
-            self.leader_arrivals.append((arrived_mono_s, ls))
-        for px in self._drain("proximity", self._subs["proximity"], payloads.Proximity):
-            self.proximity = px
-        for j, sub in self._neighbour_subs.items():
-            for st in self._drain(f"vehicle/{j}", sub, payloads.VehicleState):
-                if st.vid != j:
-                    self.rejected[f"vehicle/{j}"] += 1
-                    continue
-                self.neighbour_states[j][st.tick] = st
-                self.latest_neighbour[j] = st
-                old = [k for k in self.neighbour_states[j] if k < st.tick - 50]
-                for k in old:
-                    del self.neighbour_states[j][k]
 
     def _subscribe_neighbours(self, scn: Scenario) -> None:
         wanted = {j + 1 for j, _ in scn.topology.in_neighbours(self.vid - 1)}
-        for j in list(self._neighbour_subs):
-            if j not in wanted:
-                self._neighbour_subs.pop(j).undeclare()
-        for j in sorted(wanted - set(self._neighbour_subs)):
-            self._neighbour_subs[j] = WakingSubscriber(
-                self.session, keys.vehicle_state(self.fleet, j)
-            )
+        for j in self._neighbours - wanted:
+            self.mailbox.unsubscribe(f"vehicle/{j}")
+        for j in sorted(wanted - self._neighbours):
+            self.mailbox.subscribe(f"vehicle/{j}", keys.vehicle_state(self.fleet, j))
+        self._neighbours = wanted
 
     def ready(self) -> bool:
         """Scenario and every obstacle it names (mesh and motion) received."""
@@ -165,9 +158,5 @@ class FleetLink:
     def publish_state(self, st: payloads.VehicleState) -> None:
         self._state_pub.put(payloads.encode(st))
 
-    def publish_done(self, tick: int) -> None:
-        self._done_pub.put(payloads.encode(payloads.TickDone(vid=self.vid, tick=tick)))
-
     def close(self) -> None:
-        for sub in [*self._subs.values(), *self._neighbour_subs.values()]:
-            sub.undeclare()
+        self.mailbox.close()

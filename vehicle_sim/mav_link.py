@@ -13,6 +13,9 @@ from typing import Any
 
 from protocol.mavlink import new_parser, parse_datagram
 
+RCVBUF_BYTES = 1 << 20
+"""Receive buffer asked of the kernel (it may grant less): the loop reads once a
+tick, and a burst (a parameter download, a flood) must not overflow in between."""
 MAX_PEERS = 4
 """Learned reply addresses kept per link (a flood from many ports cannot grow it)."""
 
@@ -23,6 +26,7 @@ class UdpMavLink:
     ) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
         self.sock.bind(local)
         self.sock.setblocking(False)
         self.remote = remote

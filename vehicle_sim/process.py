@@ -11,8 +11,8 @@ Two clocks drive the same `step()`:
 - real time: ticks follow the wall clock, scaled by `speed`, and the loop
   catches up in simulated time when the OS wakes it late instead of dropping
   steps;
-- lockstep: the ground station's ClockTick k starts tick k, and the vehicle
-  reports TickDone k.
+- lockstep: the ground station's ClockTick k starts tick k, and the vehicle's
+  state of tick k + 1 reports it done.
 
 Telemetry is stamped with simulated time and sent on tick boundaries, so a
 lockstep run is deterministic whatever order datagrams arrive in.
@@ -98,9 +98,11 @@ class VehicleProcess:
                 AUTOPILOT_COMPID,
             ),
         ]
-        dt = self.params.rates.control_dt_s
-        self.every = {n: max(1, round(s / dt)) for n, s in telemetry.DEFAULT_INTERVALS_S.items()}
-        self.pending_once: set[str] = set()
+        self.defaults_s = (telemetry.DEFAULT_INTERVALS_S, telemetry.GCS_LINK_INTERVALS_S)
+        """Per link (API, ground station): default message intervals."""
+        self.every = [{n: self._ticks(s) for n, s in d.items()} for d in self.defaults_s]
+        """Per link: message name -> period in ticks (0 = off), SET_MESSAGE_INTERVAL."""
+        self.pending_once: list[set[str]] = [set(), set()]
         self.ctx = telemetry.TelemetryContext(self.home, 0)
         self.ignored_other_target = 0
         self.param_sets: dict[str, float] = {}
@@ -124,6 +126,9 @@ class VehicleProcess:
             )
             self.fleet_link = FleetLink(self.session, self.fleet, self.vid)
 
+    def _ticks(self, interval_s: float) -> int:
+        return max(1, round(interval_s / self.params.rates.control_dt_s))
+
     @property
     def t_s(self) -> float:
         return self.tick * self.params.rates.control_dt_s
@@ -135,14 +140,14 @@ class VehicleProcess:
         return ts in (0, self.vid) and tc in (0, AUTOPILOT_COMPID)
 
     def handle_mavlink(self) -> None:
-        for link in self.links:
+        for index, link in enumerate(self.links):
             for msg, _ in link.receive():
                 if not self._for_me(msg):
                     self.ignored_other_target += 1
                     continue
                 kind = msg.get_type()
                 if kind in ("COMMAND_LONG", "COMMAND_INT"):
-                    result = self._command(msg)
+                    result = self._command(msg, index)
                     link.send(
                         m.MAVLink_command_ack_message(
                             msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
@@ -157,7 +162,7 @@ class VehicleProcess:
         fl = self.fleet_link
         return fl is not None and fl.ready()
 
-    def _command(self, msg: Any) -> int:
+    def _command(self, msg: Any, link_index: int) -> int:
         body = self.state.vehicle.body
         c = msg.command
         p = [msg.param1, msg.param2, msg.param3, msg.param4]
@@ -199,18 +204,18 @@ class VehicleProcess:
             if name is None:
                 return m.MAV_RESULT_UNSUPPORTED
             if c == m.MAV_CMD_REQUEST_MESSAGE:
-                self.pending_once.add(name)
+                self.pending_once[link_index].add(name)
                 return m.MAV_RESULT_ACCEPTED
             us = p[1]
             if not math.isfinite(us):
                 return m.MAV_RESULT_DENIED
-            dt = self.params.rates.control_dt_s
+            every = self.every[link_index]  # per link, as PX4 sets it per MAVLink instance
             if us == 0:
-                self.every[name] = max(1, round(telemetry.DEFAULT_INTERVALS_S[name] / dt))
+                every[name] = self._ticks(self.defaults_s[link_index][name])
             elif us < 0:
-                self.every[name] = 0  # disabled
+                every[name] = 0  # disabled
             else:
-                self.every[name] = max(1, round(us * 1e-6 / dt))
+                every[name] = self._ticks(us * 1e-6)
             return m.MAV_RESULT_ACCEPTED
         return m.MAV_RESULT_UNSUPPORTED
 
@@ -347,24 +352,29 @@ class VehicleProcess:
         self.tick += 1
 
     def send_telemetry(self) -> None:
-        """The messages due at this tick (stamped with the simulated time t_s)."""
-        due = [n for n, k in self.every.items() if k and self.tick % k == 0]
-        due += sorted(self.pending_once - set(due))
-        self.pending_once.clear()
+        """The messages due at this tick on each link (stamped with the simulated
+        time t_s); a message due on both links is built once."""
         body = self.state.vehicle.body
-        out = [telemetry.build(n, self.ap, body, self.ctx, self.t_s) for n in due]
-        if self.tick % self.every.get("LOCAL_POSITION_NED", 2) == 0:
+        built: dict[str, Any] = {}
+        for index, link in enumerate(self.links):
+            every, once = self.every[index], self.pending_once[index]
+            due = [n for n, k in every.items() if k and self.tick % k == 0]
+            due += sorted(once - set(due))
+            once.clear()
+            for name in due:
+                if name not in built:
+                    built[name] = telemetry.build(name, self.ap, body, self.ctx, self.t_s)
+                if built[name] is not None:
+                    link.send(built[name])
+        gcs_every = self.every[1].get("LOCAL_POSITION_NED", 2)
+        if gcs_every and self.tick % gcs_every == 0:  # formation telemetry, beside each sample
             t_ms = round(self.t_s * 1000.0)
-            out.append(
+            dh = self.state.vehicle.position.dist_hat_mps2
+            self.links[1].send(
                 m.MAVLink_named_value_int_message(t_ms, b"FORM_AVD", self.flags_since_sample)
             )
-            dh = self.state.vehicle.position.dist_hat_mps2
-            out.append(m.MAVLink_debug_vect_message(b"DHAT", t_ms * 1000, *dh))
+            self.links[1].send(m.MAVLink_debug_vect_message(b"DHAT", t_ms * 1000, *dh))
             self.flags_since_sample = 0
-        for msg in out:
-            if msg is not None:
-                for link in self.links:
-                    link.send(msg)
 
     def publish_state(self) -> None:
         fl = self.fleet_link
@@ -423,8 +433,7 @@ class VehicleProcess:
             agents = {vid: AgentState(pos, vel) for vid, pos, vel in tick_msg.agents}
             self.send_telemetry()
             self.step(self._inputs(leader, positions, agents))
-            self.publish_state()
-            fl.publish_done(self.tick - 1)
+            self.publish_state()  # tick k + 1: also the report that tick k is done
 
     def run_realtime(
         self, speed: float, should_stop: Callable[[], bool], duration_s: float = math.inf
@@ -453,7 +462,11 @@ class VehicleProcess:
                 n += 1
             wait = max(0.0, (self.t_s + dt - (self.clock() - t0) * speed) / speed)
             if wait > 0:
-                select.select(self._fds(), [], [], min(wait, 0.05))
+                # sleep to the next tick rather than wake on every datagram: what
+                # arrived meanwhile is taken in then (commands within one tick,
+                # zenoh data is stamped and extrapolated), and a large fleet on few
+                # cores costs about one wake-up per tick and vehicle
+                time.sleep(min(wait, 0.05))
 
     def _realtime_inputs(self, fl: FleetLink) -> FormationInputs | None:
         """The latest leader, neighbour and proximity data, brought to the

@@ -42,6 +42,18 @@ DEFAULT_INTERVALS_S: dict[str, float] = {
     "GPS_RAW_INT": 0.2,
     "HOME_POSITION": 2.0,
 }
+"""The API link's streams (where MAVSDK and MAVProxy connect), PX4 SITL-like."""
+
+GCS_LINK_INTERVALS_S: dict[str, float] = {
+    **DEFAULT_INTERVALS_S,
+    "ATTITUDE": 0.1,
+    "GLOBAL_POSITION_INT": 0.1,
+    "GPS_RAW_INT": 1.0,
+}
+"""The ground-station link's streams: what our ground station records at the
+sample rate (LOCAL_POSITION_NED, ATTITUDE_QUATERNION, 50 Hz) and the rest at
+display rates; fewer datagrams per tick keep lockstep fast and large fleets in
+real time. SET_MESSAGE_INTERVAL on that link changes them like on any other."""
 
 # sensors we simulate as present, enabled and healthy
 _SENSORS = (
