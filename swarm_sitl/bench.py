@@ -103,11 +103,9 @@ def bench_core(quick: bool = False, console: Console | None = None) -> dict[str,
 
 
 def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str, object]:
-    """Lockstep paper-dynamic with real processes beside the in-process run.
-
-    The real-time part (largest swarm that holds real time) needs the real-time
-    ground station, which is not built yet; this prints what is measured now.
-    """
+    """Lockstep paper-dynamic with real processes beside the in-process run,
+    then real-time launches of growing fleets and the largest that holds real
+    time (RTF >= 0.99 and no vehicle clock more than 50 ms behind)."""
     import json
     import subprocess
     import sys
@@ -166,14 +164,27 @@ def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str,
         f"{duration / launch_s:.1f}",
     )
     con.print(table)
+    sizes = (4, 16) if quick else (4, 8, 16, 24, 32)
+    rows = bench_realtime_scaling(sizes, 10.0 if quick else 15.0, con)
+    holding = [r for r in rows if r["holds"]]
+    best = max(holding, key=lambda r: r["vehicles"]) if holding else None
+    if best is None:
+        con.print("Largest swarm that holds real time: none of the sizes tried.")
+    else:
+        con.print(
+            f"Largest swarm that holds real time: {best['vehicles']:.0f} vehicles, "
+            f"CPU {best['cpu_per_vehicle_pct']:.1f} % of a core per vehicle, leader latency "
+            f"p50 {best['p50_ms']:.1f} ms / p99 {best['p99_ms']:.1f} ms."
+        )
     con.print(
-        "Targets (issue 3): lockstep >= 5x real time with 4 vehicles; >= 32 vehicles in real time "
-        "(real-time ground station not built yet)."
+        "Targets (issue 3): lockstep >= 5x real time with 4 vehicles; >= 32 vehicles in real time."
     )
     return {
         "in_process_s": in_process_s,
         "lockstep_loop_s": metrics["wall_time_s"],
         "launch_s": launch_s,
+        "realtime": rows,
+        "largest_realtime": best["vehicles"] if best is not None else 0,
     }
 
 

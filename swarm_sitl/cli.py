@@ -7,8 +7,10 @@ field and exits with status 2; no traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from vehicle_sim.scenario import ScenarioError, builtin_scenarios
@@ -118,14 +120,11 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
     gs = GroundStation(scn, args.method, PortPlan(args.port_offset), fleet, out)
     t0 = time.perf_counter()
     try:
-
-        def show(t: float) -> None:
-            print(f"gcs: t = {t:5.1f} s", flush=True)
-
-        if args.clock == "lockstep":
-            gs.run_lockstep(progress=show)
-        else:
-            gs.run_realtime(args.speed, progress=show)
+        with _gcs_progress(scn.duration_s, args.clock) as show:
+            if args.clock == "lockstep":
+                gs.run_lockstep(progress=show)
+            else:
+                gs.run_realtime(args.speed, progress=show)
         m = gs.write_results(time.perf_counter() - t0)
     except StationError as exc:
         print(f"swarm-sitl gcs: error: {exc}", file=sys.stderr)
@@ -145,6 +144,48 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
             flush=True,
         )
     return 0
+
+
+@contextlib.contextmanager
+def _gcs_progress(total_s: float, clock: str) -> Iterator[Callable[[float], None]]:
+    """Mission progress: a live bar (simulated time, real-time factor) on a
+    terminal, a line every 10 s of simulated time otherwise (logs, CI)."""
+    import time
+
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    console = Console(stderr=True)
+    wall0 = time.perf_counter()
+    if not console.is_terminal:
+        next_s = [0.0]
+
+        def line(t_s: float) -> None:
+            if t_s + 1e-9 >= next_s[0]:
+                rtf = t_s / max(time.perf_counter() - wall0, 1e-9)
+                print(
+                    f"gcs: t = {t_s:5.1f} / {total_s:.0f} s ({clock}, x{rtf:.2f} real time)",
+                    flush=True,
+                )
+                next_s[0] += 10.0
+
+        yield line
+        return
+    with Progress(
+        TextColumn(f"[bold]gcs[/] {clock}"),
+        BarColumn(),
+        TextColumn("{task.completed:5.1f}/{task.total:.0f} s sim"),
+        TextColumn("x{task.fields[rtf]:.2f} real time"),
+        TimeElapsedColumn(),
+        console=console,
+    ) as bar:
+        task = bar.add_task("mission", total=total_s, rtf=0.0)
+
+        def update(t_s: float) -> None:
+            rtf = t_s / max(time.perf_counter() - wall0, 1e-9)
+            bar.update(task, completed=t_s, rtf=rtf)
+
+        yield update
 
 
 def _cmd_launch(args: argparse.Namespace) -> int:
@@ -218,14 +259,26 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--out", help="output folder (default runs/SCENARIO-gcs)")
     g.add_argument("--port-offset", type=int, default=0)
     g.add_argument("--fleet")
-    g.add_argument("--clock", choices=("realtime", "lockstep"), default="lockstep")
+    g.add_argument(
+        "--clock",
+        choices=("realtime", "lockstep"),
+        default="realtime",
+        help="realtime: the wall clock (x --speed), to watch and fly with; lockstep: "
+        "deterministic, as fast as the processes go",
+    )
     g.add_argument("--speed", type=_duration, default=1.0)
     g.set_defaults(func=_cmd_gcs)
 
     la = sub.add_parser("launch", help="ground station + one process per vehicle")
     la.add_argument("scenario")
     la.add_argument("--method", choices=("proposed", "apf"), default="proposed")
-    la.add_argument("--clock", choices=("realtime", "lockstep"), default="lockstep")
+    la.add_argument(
+        "--clock",
+        choices=("realtime", "lockstep"),
+        default="realtime",
+        help="realtime: the wall clock (x --speed), to watch and fly with; lockstep: "
+        "deterministic, as fast as the processes go",
+    )
     la.add_argument("--speed", type=_duration, default=1.0)
     la.add_argument("--out", help="output folder (default runs/SCENARIO-launch)")
     la.add_argument("--port-offset", type=int, default=0)
