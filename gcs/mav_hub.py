@@ -26,6 +26,9 @@ from protocol.mavlink import (
 
 m = mavlink2
 RCVBUF_BYTES = 4 << 20
+MAX_DATAGRAMS_PER_POLL = 2000
+"""A poll ends after this many datagrams, so command retries and the mission
+loop still run when telemetry arrives faster than it is parsed."""
 HEARTBEAT_TIMEOUT_S = 3.0
 
 
@@ -67,10 +70,11 @@ class MavHub:
         return self.sock.fileno()
 
     def poll(self) -> int:
-        """Read every waiting datagram; returns the number of messages taken in."""
+        """Read the waiting datagrams (at most MAX_DATAGRAMS_PER_POLL); returns the
+        number of messages taken in."""
         now = self.clock()
         count = 0
-        while True:
+        for _ in range(MAX_DATAGRAMS_PER_POLL):
             try:
                 data, addr = self.sock.recvfrom(65535)
             except (BlockingIOError, InterruptedError):

@@ -40,6 +40,7 @@ from vehicle_sim.scenario import Scenario
 m = mavlink2
 MISSION_MODE = (4, 4)  # PX4 AUTO.MISSION: formation flight
 LANDING_TIMEOUT_S = 30.0
+TICK_TIMEOUT_S = 30.0  # lockstep: longest wait for every vehicle to step one tick
 
 
 class StationError(RuntimeError):
@@ -110,6 +111,9 @@ class GroundStation:
         if self.mission_t0 is not None:
             self._publish_leader_if_due()
         self.hub.poll()
+        self._poll_zenoh()
+
+    def _poll_zenoh(self) -> None:
         for _, _, data in self.mailbox.drain():
             try:
                 st = payloads.decode(data, payloads.VehicleState)
@@ -197,7 +201,7 @@ class GroundStation:
             def settled(batch: list[PendingCommand] = batch) -> bool:
                 return all(c.result is not None or c in self.hub.tracker.failed for c in batch)
 
-            self._wait(settled, 10.0, f"{what} acknowledgements")
+            self._wait(settled, 30.0, f"{what} acknowledgements")
             for vid, c in cmds.items():
                 if c.result == m.MAV_RESULT_ACCEPTED:
                     pending.discard(vid)
@@ -371,11 +375,25 @@ class GroundStation:
         )
         tick = payloads.ClockTick(tick=k, t_s=t_k, leader=self._leader_payload(t_k), agents=agents)
         self.pubs["tick"].put(payloads.encode(tick))
-        self._wait(
-            lambda: all(k + 1 in self.states.get(v, {}) for v in range(1, n + 1)),
-            30.0,
-            f"tick {k} from every vehicle",
-        )
+        # the telemetry of the previous tick is parsed while the vehicles step
+        # this one, and the wait below looks at zenoh first, so the ground
+        # station's MAVLink work stays off the lockstep's critical path
+        self.hub.poll()
+
+        def stepped() -> bool:
+            self._poll_zenoh()
+            return all(k + 1 in self.states.get(v, {}) for v in range(1, n + 1))
+
+        deadline = self.clock() + TICK_TIMEOUT_S
+        while not stepped():
+            select.select(self._fds(), [], [], 0.05)
+            if stepped():
+                break
+            self.hub.poll()
+            if self.clock() > deadline:
+                raise StationError(
+                    f"timed out after {TICK_TIMEOUT_S:.0f} s waiting for tick {k} from every vehicle"
+                )
         for v in range(1, n + 1):  # keep memory flat
             self.states[v].pop(k - 1, None)
 

@@ -259,7 +259,7 @@ def bench_realtime_scaling(
             path.write_text(fleet_scenario_text(n, duration_s))
             out = Path(tmp) / "out"
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
-            subprocess.run(
+            done = subprocess.run(
                 [
                     sys.executable,
                     "-m",
@@ -273,10 +273,18 @@ def bench_realtime_scaling(
                     "--port-offset",
                     str(free_port_offset(n)),
                 ],
-                check=True,
                 capture_output=True,
+                text=True,
             )
             after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            if done.returncode != 0:
+                tail = (done.stderr or done.stdout).strip().splitlines()[-3:]
+                con.print(
+                    f"{n} vehicles: the launch failed (exit {done.returncode}): {' / '.join(tail)}"
+                )
+                rows.append({"vehicles": n, "holds": 0.0, "failed": 1.0})
+                table.add_row(str(n), "-", "-", "-", "-", "-", "failed")
+                continue
             m = json.loads((out / "metrics.json").read_text())
         cpu_s = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
         wall = m["wall_time_s"]
@@ -298,6 +306,10 @@ def bench_realtime_scaling(
             f"{row['p99_ms']:.1f}",
             f"{row['cpu_per_vehicle_pct']:.1f}",
             "yes" if row["holds"] else "no",
+        )
+        con.print(
+            f"{n} vehicles: RTF {row['rtf']:.3f}, worst lag {row['lag_ms']:.0f} ms, "
+            f"CPU/vehicle {row['cpu_per_vehicle_pct']:.1f} %"
         )
     con.print(table)
     con.print("CPU per vehicle includes start-up, landing and the ground station's share.")
