@@ -1,7 +1,9 @@
 """The ground station's MAVLink side: one UDP port that every vehicle's
 ground-station link sends to (as QGroundControl's 14550), demultiplexed by
-system id; heartbeat monitoring; commands with the retry protocol; one .tlog
-per vehicle. Malformed datagrams are counted and dropped.
+system id; heartbeat monitoring (and our own 1 Hz GCS heartbeat to every
+vehicle); commands with the retry protocol; one .tlog per vehicle; optional
+MAVLink 2 signing (protocol.signing). Malformed and wrongly signed datagrams
+are counted and dropped.
 """
 
 from __future__ import annotations
@@ -20,9 +22,9 @@ from protocol.mavlink import (
     GCS_COMPID,
     GCS_SYSID,
     mavlink2,
-    new_parser,
     parse_datagram,
 )
+from protocol.signing import SignedParser, make_parser
 
 m = mavlink2
 RCVBUF_BYTES = 4 << 20
@@ -30,6 +32,8 @@ MAX_DATAGRAMS_PER_POLL = 2000
 """A poll ends after this many datagrams, so command retries and the mission
 loop still run when telemetry arrives faster than it is parsed."""
 HEARTBEAT_TIMEOUT_S = 3.0
+GCS_HEARTBEAT_PERIOD_S = 1.0
+"""Our own HEARTBEAT (MAV_TYPE_GCS) to every vehicle heard from, as any GCS sends."""
 
 
 @dataclass
@@ -53,6 +57,9 @@ class MavHub:
     on_message: Callable[[int, Any], None] | None = None
     vehicles: dict[int, VehicleLinkState] = field(default_factory=dict)
     bad_datagrams: int = 0
+    signing_key: bytes | None = None
+    """With a key, everything sent is signed and only messages signed with it
+    are taken in (protocol.signing)."""
 
     def __post_init__(self) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -61,10 +68,12 @@ class MavHub:
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
         self.sock.bind(self.bind)
         self.sock.setblocking(False)
-        self.mav = new_parser(GCS_SYSID, GCS_COMPID)
-        self._rx = new_parser()  # stateless between datagrams (parse_datagram)
+        self.mav = make_parser(self.signing_key, GCS_SYSID, GCS_COMPID)
+        # stateless between datagrams (parse_datagram) but for the signing streams
+        self._rx = make_parser(self.signing_key)
         self.tracker = CommandTracker()
         self.tlogs: dict[int, TlogWriter] = {}
+        self._last_beat_s = -1e9
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -104,6 +113,13 @@ class MavHub:
                 count += 1
         for cmd in self.tracker.due(now):
             self._send_command(cmd)
+        if now - self._last_beat_s >= GCS_HEARTBEAT_PERIOD_S:
+            self._last_beat_s = now
+            beat = m.MAVLink_heartbeat_message(
+                m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, m.MAV_STATE_ACTIVE, 3
+            )
+            for sysid in self.vehicles:
+                self.send(sysid, beat)
         return count
 
     def _log(self, sysid: int, msg: Any, now_s: float) -> None:
@@ -121,7 +137,16 @@ class MavHub:
         msg = m.MAVLink_command_long_message(
             cmd.target_sysid, AUTOPILOT_COMPID, cmd.command, cmd.confirmation, *cmd.params
         )
-        self.sock.sendto(msg.pack(self.mav), v.address)
+        self.sock.sendto(self._pack(msg), v.address)
+
+    def _pack(self, msg: Any) -> bytes:
+        if isinstance(self.mav, SignedParser):
+            self.mav.refresh_clock()
+        return bytes(msg.pack(self.mav))
+
+    def signing_rejections(self) -> dict[str, int]:
+        """Messages refused for signing, by kind (empty without a key)."""
+        return dict(self._rx.rejected) if isinstance(self._rx, SignedParser) else {}
 
     def command(self, sysid: int, command: int, *params: float) -> PendingCommand:
         cmd = self.tracker.submit(self.clock(), sysid, command, params)
@@ -131,7 +156,7 @@ class MavHub:
     def send(self, sysid: int, msg: Any) -> None:
         v = self.vehicles.get(sysid)
         if v is not None:
-            self.sock.sendto(msg.pack(self.mav), v.address)
+            self.sock.sendto(self._pack(msg), v.address)
 
     def close(self) -> None:
         for w in self.tlogs.values():

@@ -11,7 +11,8 @@ from __future__ import annotations
 import socket
 from typing import Any
 
-from protocol.mavlink import new_parser, parse_datagram
+from protocol.mavlink import parse_datagram
+from protocol.signing import SignedParser, make_parser
 
 RCVBUF_BYTES = 1 << 20
 """Receive buffer asked of the kernel (it may grant less): the loop reads once a
@@ -22,8 +23,16 @@ MAX_PEERS = 4
 
 class UdpMavLink:
     def __init__(
-        self, local: tuple[str, int], remote: tuple[str, int], sysid: int, compid: int
+        self,
+        local: tuple[str, int],
+        remote: tuple[str, int],
+        sysid: int,
+        compid: int,
+        signing_key: bytes | None = None,
+        link_id: int = 0,
     ) -> None:
+        """With `signing_key`, everything sent is signed (MAVLink 2 link id
+        `link_id`) and only messages signed with that key are taken in."""
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
@@ -32,14 +41,20 @@ class UdpMavLink:
         self.remote = remote
         # the configured remote plus the few addresses that talked to us last
         self.peers: list[tuple[str, int]] = [remote]
-        self.mav = new_parser(sysid, compid)
+        self.mav = make_parser(signing_key, sysid, compid, link_id=link_id)
         self.bad_datagrams = 0
         self.sent = 0
 
     def fileno(self) -> int:
         return self.sock.fileno()
 
+    def signing_rejections(self) -> dict[str, int]:
+        """Messages refused for signing, by kind (empty without a key)."""
+        return dict(self.mav.rejected) if isinstance(self.mav, SignedParser) else {}
+
     def send(self, msg: Any) -> None:
+        if isinstance(self.mav, SignedParser):
+            self.mav.refresh_clock()
         data = msg.pack(self.mav)
         for peer in self.peers:
             try:
