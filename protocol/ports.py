@@ -73,19 +73,28 @@ class PortUse(NamedTuple):
 
 @dataclass(frozen=True)
 class PortPlan:
-    """All addresses of one run. `host` is an IPv4 address where everything lives."""
+    """All addresses of one run, seen from one process.
+
+    `host`: the IPv4 address this process binds (127.0.0.1 when everything runs
+    on one machine; the machine's own address, or 0.0.0.0, across hosts).
+    `gcs_host`: where the ground station is, i.e. where vehicles send their
+    ground-station link and connect to the zenoh router ("" = `host`). A vehicle
+    on another machine gets `--host <its address> --gcs-host <the station's>`.
+    """
 
     offset: int = 0
     host: str = "127.0.0.1"
     shift_web: bool = False
+    gcs_host: str = ""
 
     def __post_init__(self) -> None:
         if isinstance(self.offset, bool) or not isinstance(self.offset, int):
             raise ValueError(f"port offset must be an int, got {self.offset!r}")
-        try:
-            ipaddress.IPv4Address(self.host)
-        except ValueError:
-            raise ValueError(f"host {self.host!r} is not an IPv4 address") from None
+        for what, value in (("host", self.host), ("gcs host", self.gcs_host or self.host)):
+            try:
+                ipaddress.IPv4Address(value)
+            except ValueError:
+                raise ValueError(f"{what} {value!r} is not an IPv4 address") from None
 
     def _vehicle(self, i: int) -> int:
         if isinstance(i, bool) or not isinstance(i, int) or i < 1:
@@ -109,7 +118,7 @@ class PortPlan:
     def vehicle_gcs_remote(self, i: int) -> tuple[str, int]:
         """Where vehicle i sends its ground-station link: the GCS port."""
         self._vehicle(i)
-        return (self.host, self.gcs_port)
+        return (self.gcs_host or self.host, self.gcs_port)
 
     @property
     def gcs_port(self) -> int:
@@ -122,7 +131,12 @@ class PortPlan:
 
     @property
     def zenoh_endpoint(self) -> str:
-        """The zenoh router's listen/connect endpoint, e.g. "tcp/127.0.0.1:7447"."""
+        """Where vehicles connect to the zenoh router, e.g. "tcp/127.0.0.1:7447"."""
+        return f"tcp/{self.gcs_host or self.host}:{self.zenoh_port}"
+
+    @property
+    def zenoh_listen_endpoint(self) -> str:
+        """Where the ground station's router listens: "tcp/HOST:(7447 + offset)"."""
         return f"tcp/{self.host}:{self.zenoh_port}"
 
     @property

@@ -17,6 +17,8 @@ from collections.abc import Callable, Sequence
 
 import zenoh
 
+from protocol.impair import DelayLine, Impairment
+
 
 def _base(mode: str) -> zenoh.Config:
     cfg = zenoh.Config()
@@ -66,8 +68,13 @@ class Mailbox:
     number of keys. Decoding is the owner's business (protocol.payloads).
     """
 
-    def __init__(self, session: zenoh.Session) -> None:
+    def __init__(self, session: zenoh.Session, impairment: Impairment | None = None) -> None:
+        """`impairment`: drop and delay what arrives (protocol.impair), for tests
+        and experiments over a bad network; None is a clean link."""
         self.session = session
+        self._line: DelayLine[tuple[str, float, bytes]] | None = (
+            DelayLine(impairment) if impairment is not None and impairment.active else None
+        )
         self._queue: queue.SimpleQueue[tuple[str, float, bytes]] = queue.SimpleQueue()
         self._r, self._w = os.pipe()
         os.set_blocking(self._r, False)
@@ -109,7 +116,12 @@ class Mailbox:
             try:
                 out.append(get())
             except queue.Empty:
-                return out
+                break
+        if self._line is None:
+            return out
+        for item in out:
+            self._line.push(item[1], item)
+        return self._line.due(time.monotonic())
 
     def close(self) -> None:
         for tag in list(self._subs):

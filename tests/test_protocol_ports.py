@@ -123,3 +123,18 @@ def test_free_port_offset_refuses_a_fleet_the_plan_cannot_hold() -> None:
     with pytest.raises(ValueError):
         free_port_offset(MAX_VEHICLES + 1)
     assert free_port_offset(32) in DEFAULT_OFFSET_CANDIDATES
+
+
+def test_a_vehicle_on_another_host_points_at_the_ground_station() -> None:
+    """Across machines a vehicle binds its own address and sends its ground-station
+    link and zenoh connection to the station's; the station listens on its own."""
+    vehicle = PortPlan(0, host="10.77.1.2", gcs_host="10.77.1.1")
+    assert vehicle.vehicle_gcs_remote(1) == ("10.77.1.1", 14550)
+    assert vehicle.zenoh_endpoint == "tcp/10.77.1.1:7447"
+    assert vehicle.vehicle_gcs_local(1) == ("10.77.1.2", 18571)
+    assert vehicle.vehicle_api_remote(1) == ("10.77.1.2", 14541)
+    station = PortPlan(0, host="0.0.0.0")
+    assert station.zenoh_listen_endpoint == "tcp/0.0.0.0:7447"
+    assert PortPlan(5).zenoh_endpoint == PortPlan(5).zenoh_listen_endpoint == "tcp/127.0.0.1:7452"
+    with pytest.raises(ValueError, match="gcs host"):
+        PortPlan(0, gcs_host="station.local")

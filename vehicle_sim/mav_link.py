@@ -9,14 +9,17 @@ Malformed datagrams are counted and dropped, never raised.
 from __future__ import annotations
 
 import socket
+import time
 from typing import Any
 
+from protocol.impair import DelayLine, Impairment
 from protocol.mavlink import parse_datagram
 from protocol.signing import SignedParser, make_parser
 
 RCVBUF_BYTES = 1 << 20
 """Receive buffer asked of the kernel (it may grant less): the loop reads once a
 tick, and a burst (a parameter download, a flood) must not overflow in between."""
+MAX_DATAGRAMS_PER_RECEIVE = 1000
 MAX_PEERS = 4
 """Learned reply addresses kept per link (a flood from many ports cannot grow it)."""
 
@@ -30,9 +33,14 @@ class UdpMavLink:
         compid: int,
         signing_key: bytes | None = None,
         link_id: int = 0,
+        impairment: Impairment | None = None,
     ) -> None:
         """With `signing_key`, everything sent is signed (MAVLink 2 link id
-        `link_id`) and only messages signed with that key are taken in."""
+        `link_id`) and only messages signed with that key are taken in.
+        `impairment` drops and delays incoming datagrams (protocol.impair)."""
+        self._line: DelayLine[tuple[bytes, tuple[str, int]]] | None = (
+            DelayLine(impairment) if impairment is not None and impairment.active else None
+        )
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
@@ -64,15 +72,10 @@ class UdpMavLink:
                 pass  # nobody listening there yet (ICMP refused): not an error for UDP
 
     def receive(self) -> list[tuple[Any, tuple[str, int]]]:
-        """Every complete message waiting on the socket, with its sender address."""
+        """The complete messages waiting on the socket (up to
+        MAX_DATAGRAMS_PER_RECEIVE datagrams), with their sender addresses."""
         out: list[tuple[Any, tuple[str, int]]] = []
-        while True:
-            try:
-                data, addr = self.sock.recvfrom(65535)
-            except (BlockingIOError, InterruptedError):
-                return out
-            except OSError:
-                return out
+        for data, addr in self._datagrams():
             good, bad = parse_datagram(self.mav, data)
             if bad:
                 self.bad_datagrams += 1
@@ -81,6 +84,21 @@ class UdpMavLink:
                 if len(self.peers) > MAX_PEERS + 1:
                     del self.peers[1]  # forget the oldest learned peer, keep the remote
             out.extend((m, addr) for m in good)
+        return out
+
+    def _datagrams(self) -> list[tuple[bytes, tuple[str, int]]]:
+        got = []
+        for _ in range(MAX_DATAGRAMS_PER_RECEIVE):  # a flood cannot stall the tick
+            try:
+                got.append(self.sock.recvfrom(65535))
+            except OSError:  # BlockingIOError (nothing more), or an ICMP error
+                break
+        if self._line is None:
+            return got
+        now = time.monotonic()
+        for item in got:
+            self._line.push(now, item)
+        return self._line.due(now)
 
     def close(self) -> None:
         self.sock.close()
