@@ -20,10 +20,10 @@ import contextlib
 import math
 import select
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import zenoh
@@ -47,6 +47,18 @@ class StationError(RuntimeError):
     """The run cannot go on (a vehicle missing, a command refused)."""
 
 
+class WebHook(Protocol):
+    """The browser view (gcs/web.py): called on the station's thread only."""
+
+    def on_mavlink(self, sysid: int, msg: Any) -> None: ...
+
+    def update(self, now_s: float) -> None:
+        """Redraw if due (at most every 50 ms)."""
+
+    def between_ticks(self) -> None:
+        """Run the commands its buttons queued; in lockstep, hold while paused."""
+
+
 @dataclass
 class GroundStation:
     scenario: Scenario
@@ -57,14 +69,20 @@ class GroundStation:
     clock: Callable[[], float] = time.monotonic
     log: Callable[[str], None] = print
     states: dict[int, dict[int, payloads.VehicleState]] = field(default_factory=dict)
+    web: WebHook | None = None
 
     def __post_init__(self) -> None:
+        self.config_text: str | None = None
+        """The scenario text to publish; None: the scenario file as it is (the
+        browser view's formation switch sets an edited copy)."""
         n = self.scenario.n_vehicles
         self.plan.check(n)
-        self.session: zenoh.Session = open_session(router_config([self.plan.zenoh_endpoint]))
+        self.session: zenoh.Session = open_session(router_config([self.plan.zenoh_listen_endpoint]))
         self.recorder = TelemetryRecorder(n)
         tlog_dir = self.out_dir / "tlogs" if self.out_dir is not None else None
-        self.hub = MavHub(("127.0.0.1", self.plan.gcs_port), tlog_dir, self.clock, self._on_mavlink)
+        self.hub = MavHub(
+            (self.plan.host, self.plan.gcs_port), tlog_dir, self.clock, self._on_mavlink
+        )
         f = self.fleet
         block = zenoh.CongestionControl.BLOCK  # never drop these
         self.pubs = {
@@ -102,6 +120,8 @@ class GroundStation:
         else:
             arrival_ms = max(0, round(self.mission_time_s() * 1000.0))
             self.recorder.add(sysid, msg, arrival_ms)
+        if self.web is not None:
+            self.web.on_mavlink(sysid, msg)
 
     def mission_time_s(self) -> float:
         assert self.mission_t0 is not None
@@ -112,6 +132,8 @@ class GroundStation:
             self._publish_leader_if_due()
         self.hub.poll()
         self._poll_zenoh()
+        if self.web is not None:
+            self.web.update(self.clock())
 
     def _poll_zenoh(self) -> None:
         for _, _, data in self.mailbox.drain():
@@ -141,17 +163,20 @@ class GroundStation:
             self.poll()
 
     # --- publishing -------------------------------------------------------------
-    def publish_world(self) -> None:
-        scn = self.scenario
+    def publish_config(self) -> None:
         self.pubs["config"].put(
             payloads.encode(
                 payloads.ScenarioConfig(
-                    toml_text=scn.source.read_text(encoding="utf-8"),
+                    toml_text=self.config_text or self.scenario.source.read_text(encoding="utf-8"),
                     method=self.method,
-                    obstacle_names=tuple(o.name for o in scn.obstacles),
+                    obstacle_names=tuple(o.name for o in self.scenario.obstacles),
                 )
             )
         )
+
+    def publish_world(self) -> None:
+        scn = self.scenario
+        self.publish_config()
         for ob in scn.obstacles:
             self.mesh_pubs[ob.name].put(
                 payloads.encode(
@@ -187,13 +212,19 @@ class GroundStation:
 
     # --- mission ----------------------------------------------------------------
     def command_all(
-        self, command: int, params: tuple[float, ...], what: str, retry_s: float = 20.0
+        self,
+        command: int,
+        params: tuple[float, ...],
+        what: str,
+        retry_s: float = 20.0,
+        targets: Iterable[int] | None = None,
     ) -> None:
-        """Send one command to every vehicle and wait until each accepts it;
-        TEMPORARILY_REJECTED (e.g. the formation data not yet received) is retried."""
+        """Send one command to every vehicle (or to `targets`) and wait until each
+        accepts it; TEMPORARILY_REJECTED (e.g. the formation data not yet
+        received) is retried."""
         n = self.scenario.n_vehicles
         deadline = self.clock() + retry_s
-        pending = set(range(1, n + 1))
+        pending = set(range(1, n + 1) if targets is None else targets)
         while pending:
             cmds = {vid: self.hub.command(vid, command, *params) for vid in sorted(pending)}
             batch = list(cmds.values())
@@ -221,6 +252,8 @@ class GroundStation:
         self._start_fleet(lambda v: 0 in self.states.get(v, {}))
         self.log(f"gcs: {n} vehicles armed in formation mode; lockstep for {scn.duration_s:.0f} s")
         for k in range(n_ticks + 1):
+            if self.web is not None:
+                self.web.between_ticks()
             self._tick(k)
             if progress is not None and k % 100 == 0:
                 progress(k * dt)
@@ -233,10 +266,14 @@ class GroundStation:
         )
         self.recorded_until_ms = end_ms
         # land everyone (not recorded): keep ticking until all have disarmed
-        self.command_all(m.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, math.nan), "land")
+        self.command_all(
+            m.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, math.nan), "land", targets=self._armed()
+        )
         k = n_ticks + 1
         limit = k + round(LANDING_TIMEOUT_S / dt)
         while k < limit and any(v.armed for v in self.hub.vehicles.values()):
+            if self.web is not None:
+                self.web.between_ticks()
             self._tick(k)
             k += 1
         self.landed = not any(v.armed for v in self.hub.vehicles.values())
@@ -286,6 +323,8 @@ class GroundStation:
             until_leader_s = (self._next_leader_s - self.mission_time_s()) / speed
             time.sleep(min(max(until_leader_s, 0.0), 0.01))
             self.poll()
+            if self.web is not None:
+                self.web.between_ticks()
             for v in self.states.values():  # memory stays flat
                 if len(v) > 4:
                     for k in sorted(v)[:-2]:
@@ -295,7 +334,9 @@ class GroundStation:
                 next_progress += 1.0
         self.recorded_until_ms = round(scn.duration_s * 1000.0)
         self.realtime_wall_s = time.monotonic() - self.wall_t0
-        self.command_all(m.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, math.nan), "land")
+        self.command_all(
+            m.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, math.nan), "land", targets=self._armed()
+        )
         deadline = self.clock() + LANDING_TIMEOUT_S / speed
         while any(v.armed for v in self.hub.vehicles.values()) and self.clock() < deadline:
             select.select(self._fds(), [], [], 0.02)
@@ -396,6 +437,10 @@ class GroundStation:
                 )
         for v in range(1, n + 1):  # keep memory flat
             self.states[v].pop(k - 1, None)
+
+    def _armed(self) -> list[int]:
+        """Vehicles armed now (a vehicle landed from the browser view is not)."""
+        return [v for v, link in sorted(self.hub.vehicles.items()) if link.armed]
 
     def close(self) -> None:
         self.hub.close()

@@ -12,6 +12,7 @@ import math
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 from vehicle_sim.scenario import ScenarioError, builtin_scenarios
 
@@ -85,6 +86,16 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return EXIT_BAD_INPUT
 
 
+def _ipv4(text: str) -> str:
+    """argparse type for --host / --gcs-host: a dotted IPv4 address."""
+    import ipaddress
+
+    try:
+        return str(ipaddress.IPv4Address(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an IPv4 address: {text!r}") from None
+
+
 def _triple(text: str) -> tuple[float, float, float]:
     parts = text.split(",")
     try:
@@ -103,7 +114,13 @@ def _cmd_vehicle(args: argparse.Namespace) -> int:
 
     home = Home(*args.home) if args.home else Home()
     return run_vehicle_cli(
-        args.id, PortPlan(args.port_offset), args.fleet, args.clock, args.speed, home, args.start
+        args.id,
+        PortPlan(args.port_offset, host=args.host, gcs_host=args.gcs_host or ""),
+        args.fleet,
+        args.clock,
+        args.speed,
+        home,
+        args.start,
     )
 
 
@@ -117,7 +134,8 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
     scn = load_scenario(args.scenario)
     out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-gcs"
     fleet = args.fleet or f"fleet{args.port_offset}"
-    gs = GroundStation(scn, args.method, PortPlan(args.port_offset), fleet, out)
+    gs = GroundStation(scn, args.method, PortPlan(args.port_offset, host=args.host), fleet, out)
+    web = _start_web(gs, args)
     t0 = time.perf_counter()
     try:
         with _gcs_progress(scn.duration_s, args.clock) as show:
@@ -126,24 +144,47 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
             else:
                 gs.run_realtime(args.speed, progress=show)
         m = gs.write_results(time.perf_counter() - t0)
+        _print_gcs_results(out, m, args.clock)
+        if web is not None and args.keep_open:
+            web.keep_open()
     except StationError as exc:
         print(f"swarm-sitl gcs: error: {exc}", file=sys.stderr)
         return 1
     finally:
+        if web is not None:
+            web.close()
         gs.close()
+    return 0
+
+
+def _start_web(gs: Any, args: argparse.Namespace) -> Any:
+    """The browser view (gcs/web.py) unless --no-web; None if it cannot start."""
+    if args.no_web:
+        return None
+    from gcs.web import start_web
+    from protocol.ports import PortPlan
+
+    port = args.web_port if args.web_port is not None else PortPlan(args.port_offset).web_port
+    try:
+        return start_web(gs, args.web_host, port, lockstep=args.clock == "lockstep")
+    except (OSError, RuntimeError) as exc:
+        print(f"gcs: web view not started ({exc}); flying without it", file=sys.stderr)
+        return None
+
+
+def _print_gcs_results(out: Path, m: dict[str, Any], clock: str) -> None:
     print(
         f"gcs: results in {out} (max tracking error {m['max_tracking_error_m']:.3f} m, "
         f"min separation {m['min_separation_m']:.3f} m, wall {m['wall_time_s']:.1f} s)",
         flush=True,
     )
-    if args.clock == "realtime":
+    if clock == "realtime":
         print(
             f"gcs: real-time factor {m['real_time_factor']:.4f}; leader-to-vehicle zenoh latency "
             f"p50 {m['leader_latency_p50_ms']:.2f} ms, p99 {m['leader_latency_p99_ms']:.2f} ms "
             f"(worst vehicle); worst vehicle clock lag {m['max_clock_lag_ms']:.1f} ms",
             flush=True,
         )
-    return 0
 
 
 @contextlib.contextmanager
@@ -199,7 +240,54 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         speed=args.speed,
         out=out,
         port_offset=args.port_offset,
+        web_args=_web_argv(args),
     )
+
+
+def _web_argv(args: argparse.Namespace) -> list[str]:
+    """The web flags of `launch`, passed on to its ground station."""
+    if args.no_web:
+        return ["--no-web"]
+    out = ["--web-host", args.web_host]
+    if args.web_port is not None:
+        out += ["--web-port", str(args.web_port)]
+    return out + (["--keep-open"] if args.keep_open else [])
+
+
+def _add_web_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--web-host", default="127.0.0.1", help="address of the browser view (default 127.0.0.1)"
+    )
+    p.add_argument(
+        "--web-port",
+        type=int,
+        help="TCP port of the browser view (default 8080; not shifted by --port-offset)",
+    )
+    p.add_argument("--no-web", action="store_true", help="no browser view")
+    p.add_argument(
+        "--keep-open",
+        action="store_true",
+        help="after the mission (results written) keep the vehicles, links and view "
+        "running until Ctrl-C",
+    )
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from protocol.ports import PortPlan
+    from swarm_sitl.replay import ReplayError, serve_replay
+
+    port = args.web_port if args.web_port is not None else PortPlan().web_port
+    try:
+        return serve_replay(
+            Path(args.run_dir),
+            host=args.web_host,
+            port=port,
+            speed=args.speed,
+            scenario=args.scenario,
+        )
+    except ReplayError as exc:
+        print(f"swarm-sitl replay: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
@@ -248,6 +336,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     v.add_argument("--home", type=_triple, help="geodetic origin lat,lon,alt (deg, deg, m)")
     v.add_argument("--port-offset", type=int, default=0, help="shift every port (protocol.ports)")
+    v.add_argument(
+        "--host",
+        type=_ipv4,
+        default="127.0.0.1",
+        help="IPv4 address this vehicle binds (default 127.0.0.1)",
+    )
+    v.add_argument(
+        "--gcs-host",
+        type=_ipv4,
+        help="IPv4 address of the ground station (its MAVLink port and zenoh router); "
+        "default: --host",
+    )
     v.add_argument("--fleet", help="zenoh fleet name; without it the vehicle flies alone")
     v.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime")
     v.add_argument("--speed", type=_duration, default=1.0, help="real-time factor (realtime clock)")
@@ -258,6 +358,13 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--method", choices=("proposed", "apf"), default="proposed")
     g.add_argument("--out", help="output folder (default runs/SCENARIO-gcs)")
     g.add_argument("--port-offset", type=int, default=0)
+    g.add_argument(
+        "--host",
+        type=_ipv4,
+        default="127.0.0.1",
+        help="IPv4 address for the MAVLink port and the zenoh router (0.0.0.0: every "
+        "interface, for vehicles on other hosts)",
+    )
     g.add_argument("--fleet")
     g.add_argument(
         "--clock",
@@ -267,6 +374,7 @@ def build_parser() -> argparse.ArgumentParser:
         "deterministic, as fast as the processes go",
     )
     g.add_argument("--speed", type=_duration, default=1.0)
+    _add_web_args(g)
     g.set_defaults(func=_cmd_gcs)
 
     la = sub.add_parser("launch", help="ground station + one process per vehicle")
@@ -282,7 +390,20 @@ def build_parser() -> argparse.ArgumentParser:
     la.add_argument("--speed", type=_duration, default=1.0)
     la.add_argument("--out", help="output folder (default runs/SCENARIO-launch)")
     la.add_argument("--port-offset", type=int, default=0)
+    _add_web_args(la)
     la.set_defaults(func=_cmd_launch)
+
+    rp = sub.add_parser("replay", help="a recorded run in the browser view (time slider)")
+    rp.add_argument("run_dir", help="folder of a run: its trajectory.npz (run, gcs or launch)")
+    rp.add_argument(
+        "--scenario",
+        help="the run's scenario, for the communication graph and zones "
+        "(default: the built-in named in metrics.json, if any)",
+    )
+    rp.add_argument("--web-host", default="127.0.0.1")
+    rp.add_argument("--web-port", type=int, help="TCP port (default 8080)")
+    rp.add_argument("--speed", type=_duration, default=1.0, help="playback speed (x real time)")
+    rp.set_defaults(func=_cmd_replay)
 
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=_cmd_scenarios)

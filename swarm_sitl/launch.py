@@ -5,6 +5,10 @@ ground station is `swarm-sitl gcs ...`. The launcher waits for the ground
 station to finish the mission and on Ctrl-C or SIGTERM stops every child
 within 5 s (SIGTERM to each group, then SIGKILL), leaving no process behind.
 Exit status: the ground station's, 130 after Ctrl-C, 0 after SIGTERM.
+
+The ground station serves the browser view (gcs/web.py) on 127.0.0.1:8080
+unless `--no-web`; with `--keep-open` it keeps the vehicles, links and view
+running after the mission (results written) until Ctrl-C.
 """
 
 from __future__ import annotations
@@ -30,7 +34,10 @@ def launch(
     out: Path,
     port_offset: int,
     fleet: str | None = None,
+    web_args: list[str] | None = None,
 ) -> int:
+    """web_args: the ground station's web flags (--web-host, --web-port, --no-web,
+    --keep-open), passed on as they are."""
     scn = load_scenario(scenario)
     plan = PortPlan(port_offset)
     plan.check(scn.n_vehicles)
@@ -60,6 +67,7 @@ def launch(
                         "--out",
                         str(out),
                         *common,
+                        *(web_args or []),
                     ],
                 )
             )
