@@ -80,17 +80,24 @@ class PortPlan:
     `gcs_host`: where the ground station is, i.e. where vehicles send their
     ground-station link and connect to the zenoh router ("" = `host`). A vehicle
     on another machine gets `--host <its address> --gcs-host <the station's>`.
+    `api_host`: where a vehicle sends its API link, i.e. the machine of the
+    MAVSDK or MAVProxy client ("" = `host`; in Docker, the host's gateway).
     """
 
     offset: int = 0
     host: str = "127.0.0.1"
     shift_web: bool = False
     gcs_host: str = ""
+    api_host: str = ""
 
     def __post_init__(self) -> None:
         if isinstance(self.offset, bool) or not isinstance(self.offset, int):
             raise ValueError(f"port offset must be an int, got {self.offset!r}")
-        for what, value in (("host", self.host), ("gcs host", self.gcs_host or self.host)):
+        for what, value in (
+            ("host", self.host),
+            ("gcs host", self.gcs_host or self.host),
+            ("api host", self.api_host or self.host),
+        ):
             try:
                 ipaddress.IPv4Address(value)
             except ValueError:
@@ -104,7 +111,7 @@ class PortPlan:
     def vehicle_api_remote(self, i: int) -> tuple[str, int]:
         """Where vehicle i sends its API link (MAVSDK binds this port)."""
         base = API_REMOTE_BASE if self._vehicle(i) <= PX4_VEHICLES else API_REMOTE_BASE_EXTRA
-        return (self.host, base + i + self.offset)
+        return (self.api_host or self.host, base + i + self.offset)
 
     def vehicle_api_local(self, i: int) -> tuple[str, int]:
         """Where vehicle i binds its API link."""

@@ -115,7 +115,12 @@ def _cmd_vehicle(args: argparse.Namespace) -> int:
     home = Home(*args.home) if args.home else Home()
     return run_vehicle_cli(
         args.id,
-        PortPlan(args.port_offset, host=args.host, gcs_host=args.gcs_host or ""),
+        PortPlan(
+            args.port_offset,
+            host=args.host,
+            gcs_host=args.gcs_host or "",
+            api_host=args.api_host or "",
+        ),
         args.fleet,
         args.clock,
         args.speed,
@@ -347,6 +352,11 @@ def build_parser() -> argparse.ArgumentParser:
         type=_ipv4,
         help="IPv4 address of the ground station (its MAVLink port and zenoh router); "
         "default: --host",
+    )
+    v.add_argument(
+        "--api-host",
+        type=_ipv4,
+        help="IPv4 address the API link (MAVSDK, MAVProxy) sends to; default: --host",
     )
     v.add_argument("--fleet", help="zenoh fleet name; without it the vehicle flies alone")
     v.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime")

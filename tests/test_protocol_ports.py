@@ -138,3 +138,6 @@ def test_a_vehicle_on_another_host_points_at_the_ground_station() -> None:
     assert PortPlan(5).zenoh_endpoint == PortPlan(5).zenoh_listen_endpoint == "tcp/127.0.0.1:7452"
     with pytest.raises(ValueError, match="gcs host"):
         PortPlan(0, gcs_host="station.local")
+    in_docker = PortPlan(0, host="172.28.0.11", gcs_host="172.28.0.10", api_host="172.28.0.1")
+    assert in_docker.vehicle_api_remote(1) == ("172.28.0.1", 14541)  # the client's machine
+    assert in_docker.vehicle_api_local(1) == ("172.28.0.11", 14581)

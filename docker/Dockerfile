@@ -1,0 +1,20 @@
+# swarm-sitl: one image for the ground station and every vehicle.
+# Build from the repository root:  docker build -f docker/Dockerfile -t swarm-sitl .
+# Run a whole swarm:               docker compose -f docker/compose.yaml up
+FROM python:3.11-slim
+
+WORKDIR /opt/swarm-sitl
+COPY pyproject.toml README.md ./
+COPY vehicle_sim ./vehicle_sim
+COPY gcs ./gcs
+COPY protocol ./protocol
+COPY swarm_sitl ./swarm_sitl
+RUN pip install --no-cache-dir . && useradd --create-home pilot
+USER pilot
+WORKDIR /home/pilot
+
+# MAVLink (UDP): the ground station on 14550, each vehicle's API link bound on
+# 14580+I; zenoh router (TCP) 7447; web view (TCP) 8080 (protocol/ports.py)
+EXPOSE 14550/udp 7447/tcp 8080/tcp
+ENTRYPOINT ["swarm-sitl"]
+CMD ["--help"]
