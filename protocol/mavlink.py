@@ -96,6 +96,21 @@ VEHICLE_TYPE: Final = mavlink2.MAV_TYPE_QUADROTOR
 AUTOPILOT_TYPE: Final = mavlink2.MAV_AUTOPILOT_PX4
 
 
+# MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME (mavlink/mavlink#2001): newer than the
+# common.xml inside pymavlink 2.4.50, so it is defined here; a client whose dialect
+# lacks it sees the number 9.
+MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME: Final = 9
+
+GLOBAL_AMSL_FRAMES: Final = frozenset({mavlink2.MAV_FRAME_GLOBAL, mavlink2.MAV_FRAME_GLOBAL_INT})
+"""COMMAND_INT frames whose z is an altitude above mean sea level (x, y: degE7)."""
+GLOBAL_RELATIVE_FRAMES: Final = frozenset(
+    {mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
+)
+"""COMMAND_INT frames whose z is a height above home (x, y: degE7)."""
+INT32_MAX: Final = 2**31 - 1
+"""COMMAND_INT x/y value meaning "not set" (keep the current position)."""
+
+
 def check_vehicle_sysid(vid: int) -> int:
     """Return `vid` if it may be a vehicle's MAVLink system id, else raise ValueError.
 
@@ -508,8 +523,12 @@ __all__ = [
     "AUTOPILOT_TYPE",
     "GCS_COMPID",
     "GCS_SYSID",
+    "GLOBAL_AMSL_FRAMES",
+    "GLOBAL_RELATIVE_FRAMES",
+    "INT32_MAX",
     "MAVPROXY_SYSID",
     "MAVSDK_SYSID",
+    "MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME",
     "PARAM_ID_MAX",
     "PARAM_TYPES",
     "RESERVED_SYSIDS",

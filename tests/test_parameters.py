@@ -45,3 +45,13 @@ def test_a_set_changes_exactly_its_field():
 def test_refused_sets(name, value):
     with pytest.raises(prm.ParamError):
         prm.set_value(BASE, name, value)
+
+
+def test_battery_parameters_reach_the_battery_model():
+    t = prm.set_value(BASE, "BAT1_CAPACITY", 500.0)
+    assert t.battery.capacity_mah == 500.0 and prm.get(t, "BAT1_CAPACITY") == 500.0
+    t = prm.set_value(t, "BAT_LOW_THR", 0.3)
+    assert t.battery.low_fraction == 0.3
+    with pytest.raises(prm.ParamError):  # critical above low: inconsistent
+        prm.set_value(BASE, "BAT_CRIT_THR", 0.2)
+    assert prm.get(BASE, "COM_OF_LOSS_T") == AutopilotParams().offboard_timeout_s

@@ -12,6 +12,28 @@ never hands the tracker a step.
 Formation flight is presented as PX4's AUTO.MISSION ("Mission"): it starts with
 DO_SET_MODE Mission or MISSION_START and stops with any other mode; the
 formation law is the vehicle's mission.
+
+Modes:
+- HOLD (PX4 Hold) and POSITION: hold a point; `reposition` moves that point
+  (DO_REPOSITION), the carrot travelling at MPC_XY_CRUISE.
+- TAKEOFF: climb straight up to MIS_TAKEOFF_ALT (or the height asked) above
+  home at MPC_Z_V_AUTO_UP, then HOLD.
+- LAND: descend at MPC_LAND_SPEED; disarm COM_DISARM_LAND after touchdown.
+- RTL: climb to RTL_RETURN_ALT above home, fly home at MPC_XY_CRUISE, LAND.
+- OFFBOARD: follow the client's setpoints (position, velocity, or both with
+  the velocity as feed-forward); HOLD after COM_OF_LOSS_T without one.
+- FORMATION: the formation law drives the reference (vehicle_sim.onboard).
+Armed on the ground without taking off, the vehicle disarms after
+COM_DISARM_PRFLT. Disarmed, it stays in Hold, Position or Offboard (a client
+may pick them before arming, as with PX4; Offboard still needs its setpoint
+stream); every other mode needs arming.
+
+Results (the process maps them onto MAV_RESULT, see vehicle_sim.mav_commands):
+TEMPORARILY_REJECTED when waiting or another step first can fix it (takeoff,
+land, return or mission while disarmed; return or reposition on the ground;
+mission without formation data); DENIED when the request itself is wrong (a
+takeoff height outside 0.3..100 m, arming or disarming in the air without
+force, OFFBOARD without a fresh setpoint, as PX4 denies it).
 """
 
 from __future__ import annotations
@@ -24,6 +46,10 @@ from typing import NamedTuple
 from vehicle_sim.control import Reference
 from vehicle_sim.dynamics import RigidBodyState
 from vehicle_sim.rotation import Vec3, euler_zyx_from_quat
+
+TAKEOFF_MIN_M = 0.3
+TAKEOFF_MAX_M = 100.0
+"""Takeoff heights above home that are accepted (MIS_TAKEOFF_ALT's range)."""
 
 
 class Mode(StrEnum):
@@ -96,34 +122,59 @@ def _at(st: AutopilotState, body: RigidBodyState) -> AutopilotState:
     return st._replace(ref_enu_m=p, target_enu_m=p)
 
 
+DISARMED_MODES = frozenset({Mode.HOLD, Mode.POSITION, Mode.OFFBOARD})
+"""Modes a disarmed vehicle may sit in (PX4 lets a client pick Position or
+Offboard before arming); any other mode becomes Hold on disarming."""
+
+
+def _disarmed_mode(mode: Mode) -> Mode:
+    return mode if mode in DISARMED_MODES else Mode.HOLD
+
+
+def _setpoint_lost(st: AutopilotState, t_s: float, p: AutopilotParams) -> bool:
+    return st.setpoint is None or t_s - st.setpoint.t_s > p.offboard_timeout_s
+
+
 def arm(
     st: AutopilotState, body: RigidBodyState, arm_it: bool, force: bool
 ) -> tuple[AutopilotState, Result]:
+    """Arm (in the mode picked while disarmed: Hold, Position or Offboard) or
+    disarm; in the air either needs `force`."""
     if arm_it:
         if st.armed:
             return st, Result.ACCEPTED  # idempotent
         if not body.landed and not force:
             return st, Result.DENIED
         return _at(
-            st._replace(armed=True, mode=Mode.HOLD, landed_since_s=None), body
+            st._replace(armed=True, mode=_disarmed_mode(st.mode), landed_since_s=None), body
         ), Result.ACCEPTED
     if not st.armed:
         return st, Result.ACCEPTED
     if not body.landed and not force:
         return st, Result.DENIED  # no disarm in the air without force (kill)
-    return st._replace(armed=False, mode=Mode.HOLD), Result.ACCEPTED
+    return st._replace(armed=False, mode=_disarmed_mode(st.mode)), Result.ACCEPTED
 
 
 def takeoff(
     st: AutopilotState, body: RigidBodyState, p: AutopilotParams, alt_m: float | None = None
 ) -> tuple[AutopilotState, Result]:
+    """Climb to `alt_m` above home (MIS_TAKEOFF_ALT when None or NaN), then Hold.
+
+    A repeat while climbing to the same height changes nothing (retries are
+    idempotent); a new height retargets the climb without a step.
+    """
+    height = p.takeoff_alt_m if alt_m is None or not math.isfinite(alt_m) else alt_m
+    if not TAKEOFF_MIN_M <= height <= TAKEOFF_MAX_M:
+        return st, Result.DENIED  # a bad parameter: no waiting makes it right
     if not st.armed:
         return st, Result.TEMPORARILY_REJECTED
-    height = p.takeoff_alt_m if alt_m is None or not math.isfinite(alt_m) else alt_m
-    if not 0.3 <= height <= 100.0:
-        return st, Result.DENIED
+    z = st.home_enu_m[2] + height
+    if st.mode == Mode.TAKEOFF:
+        if st.target_enu_m[2] == z:
+            return st, Result.ACCEPTED
+        return st._replace(target_enu_m=(*st.target_enu_m[:2], z)), Result.ACCEPTED
     x, y, _ = body.pos_enu_m
-    target = (x, y, st.home_enu_m[2] + height)
+    target = (x, y, z)
     return st._replace(
         mode=Mode.TAKEOFF, target_enu_m=target, ref_enu_m=body.pos_enu_m
     ), Result.ACCEPTED
@@ -158,8 +209,7 @@ def set_mode(
             mode=Mode.RTL, rtl_phase=0, target_enu_m=climb, ref_enu_m=body.pos_enu_m
         ), Result.ACCEPTED
     if mode == Mode.OFFBOARD:
-        sp = st.setpoint
-        if sp is None or t_s - sp.t_s > p.offboard_timeout_s:
+        if _setpoint_lost(st, t_s, p):
             return st, Result.DENIED  # PX4: needs a setpoint stream first
         return st._replace(mode=Mode.OFFBOARD, ref_enu_m=body.pos_enu_m), Result.ACCEPTED
     if mode == Mode.FORMATION:
@@ -169,6 +219,23 @@ def set_mode(
     if mode == Mode.TAKEOFF:
         return takeoff(st, body, p)
     return st, Result.UNSUPPORTED
+
+
+def reposition(
+    st: AutopilotState, body: RigidBodyState, target_enu_m: Vec3, yaw_rad: float | None
+) -> tuple[AutopilotState, Result]:
+    """Fly to `target_enu_m` and hold there (PX4's DO_REPOSITION: Hold at a point).
+
+    The carrot moves at MPC_XY_CRUISE; yaw None keeps the present heading. Only
+    in flight: on the ground takeoff comes first.
+    """
+    if not st.armed or body.landed:
+        return st, Result.TEMPORARILY_REJECTED
+    ref = st.ref_enu_m if st.mode in (Mode.HOLD, Mode.POSITION) else body.pos_enu_m
+    yaw = st.yaw_rad if yaw_rad is None else yaw_rad
+    return st._replace(
+        mode=Mode.HOLD, ref_enu_m=ref, target_enu_m=target_enu_m, yaw_rad=yaw
+    ), Result.ACCEPTED
 
 
 def offboard_setpoint(st: AutopilotState, sp: OffboardSetpoint) -> AutopilotState:
@@ -189,13 +256,18 @@ def update(
 ) -> AutopilotState:
     """Advance the mode logic one control period (transitions and the carrot)."""
     if not st.armed:
-        return _at(st._replace(mode=Mode.HOLD, landed_since_s=None), body)
+        mode = _disarmed_mode(st.mode)
+        if mode == Mode.OFFBOARD and _setpoint_lost(st, t_s, p):
+            mode = Mode.HOLD
+        return _at(st._replace(mode=mode, landed_since_s=None), body)
     mode = st.mode
-    if mode == Mode.OFFBOARD and (
-        st.setpoint is None or t_s - st.setpoint.t_s > p.offboard_timeout_s
-    ):
+    if mode == Mode.OFFBOARD and _setpoint_lost(st, t_s, p):
         return _at(st._replace(mode=Mode.HOLD), body)  # setpoint stream lost
-    if mode == Mode.TAKEOFF:
+    if mode in (Mode.HOLD, Mode.POSITION):
+        if st.ref_enu_m != st.target_enu_m:  # a reposition under way
+            ref = _toward(st.ref_enu_m, st.target_enu_m, p.cruise_speed_mps * dt_s)
+            st = st._replace(ref_enu_m=ref)
+    elif mode == Mode.TAKEOFF:
         ref = _toward(st.ref_enu_m, st.target_enu_m, p.climb_speed_mps * dt_s)
         st = st._replace(ref_enu_m=ref)
         if ref == st.target_enu_m and abs(body.pos_enu_m[2] - ref[2]) < p.takeoff_done_tolerance_m:
@@ -245,6 +317,7 @@ def motors_idle(st: AutopilotState, body: RigidBodyState) -> bool:
 def reference(st: AutopilotState, body: RigidBodyState, p: AutopilotParams) -> Reference:
     """The tracker reference outside formation mode."""
     vel: Vec3 = (0.0, 0.0, 0.0)
-    if st.mode == Mode.OFFBOARD and st.setpoint is not None and st.setpoint.pos_enu_m is None:
+    if st.mode == Mode.OFFBOARD and st.setpoint is not None:
+        # velocity alone: the carrot integrates it; with a position: feed-forward
         vel = st.setpoint.vel_enu_mps or (0.0, 0.0, 0.0)
     return Reference(st.ref_enu_m, vel, (0.0, 0.0, 0.0), st.yaw_rad)

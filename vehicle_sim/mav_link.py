@@ -19,7 +19,10 @@ from protocol.signing import SignedParser, make_parser
 RCVBUF_BYTES = 1 << 20
 """Receive buffer asked of the kernel (it may grant less): the loop reads once a
 tick, and a burst (a parameter download, a flood) must not overflow in between."""
-MAX_DATAGRAMS_PER_RECEIVE = 1000
+MAX_DATAGRAMS_PER_RECEIVE = 200
+"""Per link and call (once or twice a tick): 20,000 datagrams/s at 100 Hz, far
+above any client's needs; beyond it a flood waits in (and overflows) the
+socket buffer instead of stealing the control loop's time."""
 MAX_PEERS = 4
 """Learned reply addresses kept per link (a flood from many ports cannot grow it)."""
 

@@ -1,5 +1,7 @@
 """The vehicle's MAVLink parameters: every tunable gain, zone radius and
-failsafe timeout, by name (at most 16 characters), with unit and range.
+failsafe timeout, and the battery model's capacity, resistance and warning
+levels, by name (at most 16 characters), with unit and range ("norm": a
+fraction 0..1, as PX4 writes it).
 
 Pure: `ParamTable` maps names to fields of the frozen parameter dataclasses and
 applies a set by `dataclasses.replace`, so a change takes effect at the next
@@ -10,10 +12,11 @@ PX4's names are used where PX4 has the same parameter.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from vehicle_sim.autopilot import AutopilotParams
+from vehicle_sim.battery import BatteryParams
 from vehicle_sim.formation import FormationGains, Zone
 from vehicle_sim.params import VehicleParams
 
@@ -22,7 +25,7 @@ from vehicle_sim.params import VehicleParams
 class ParamSpec:
     name: str
     group: str
-    """Which dataclass: autopilot, position, attitude or formation."""
+    """Which dataclass: autopilot, battery, position, attitude or formation."""
     field: str
     unit: str
     lo: float
@@ -84,6 +87,22 @@ SPECS: tuple[ParamSpec, ...] = (
         1.0,
         60.0,
         "disarm if not taking off",
+    ),
+    ParamSpec(
+        "BAT1_CAPACITY", "battery", "capacity_mah", "mAh", 10.0, 100000.0, "battery capacity"
+    ),
+    ParamSpec(
+        "BAT1_R_INTERNAL",
+        "battery",
+        "internal_resistance_ohm",
+        "Ohm",
+        0.0,
+        1.0,
+        "battery internal resistance",
+    ),
+    ParamSpec("BAT_LOW_THR", "battery", "low_fraction", "norm", 0.05, 0.5, "low battery level"),
+    ParamSpec(
+        "BAT_CRIT_THR", "battery", "critical_fraction", "norm", 0.01, 0.3, "critical battery level"
     ),
     ParamSpec("POS_K1", "position", "k1_per_s", "1/s", 0.1, 10.0, "position error gain"),
     ParamSpec("POS_K2", "position", "k2_per_s", "1/s", 0.1, 10.0, "velocity error gain"),
@@ -190,6 +209,7 @@ class Tunables:
     vehicle: VehicleParams
     autopilot: AutopilotParams
     formation: FormationGains
+    battery: BatteryParams = field(default_factory=BatteryParams)
 
 
 def _get(obj: Any, path: str) -> float:
@@ -208,6 +228,8 @@ def _group(t: Tunables, group: str) -> Any:
         return t.autopilot
     if group == "formation":
         return t.formation
+    if group == "battery":
+        return t.battery
     return getattr(t.vehicle, group)
 
 
@@ -237,4 +259,6 @@ def set_value(t: Tunables, name: str, value: float) -> Tunables:
         return replace(t, autopilot=new_group)
     if spec.group == "formation":
         return replace(t, formation=new_group)
+    if spec.group == "battery":
+        return replace(t, battery=new_group)
     return replace(t, vehicle=replace(t.vehicle, **{spec.group: new_group}))

@@ -16,6 +16,15 @@ Two clocks drive the same `step()`:
 
 Telemetry is stamped with simulated time and sent on tick boundaries, so a
 lockstep run is deterministic whatever order datagrams arrive in.
+
+The MAVLink surface, by role: vehicle_sim.mav_commands decides every command
+(COMMAND_LONG and COMMAND_INT; this shell sends its one COMMAND_ACK to the
+sender and applies interval changes per link), vehicle_sim.telemetry builds
+every message, vehicle_sim.events words the STATUSTEXTs (found by comparing
+the autopilot state before and after a command or a tick, sent on both
+links), vehicle_sim.battery drains with the rotors' thrust each tick, and the
+parameter protocol below serves vehicle_sim.parameters. Messages addressed to
+another system or component are dropped and counted.
 """
 
 from __future__ import annotations
@@ -41,26 +50,21 @@ from protocol.mavlink import (
 from protocol.ports import PortPlan
 from protocol.session import client_config, open_session
 from vehicle_sim import autopilot as ap_mod
-from vehicle_sim import parameters, telemetry
-from vehicle_sim.autopilot import AutopilotParams, Mode, OffboardSetpoint, Result
+from vehicle_sim import battery, events, mav_commands, parameters, telemetry
+from vehicle_sim.autopilot import AutopilotParams
 from vehicle_sim.dynamics import landed_state
 from vehicle_sim.fleet_link import FleetLink
 from vehicle_sim.formation import AgentState, FormationGains, LeaderState
 from vehicle_sim.mav_link import UdpMavLink
 from vehicle_sim.onboard import FormationInputs, OnboardConfig, OnboardState, vehicle_tick
-from vehicle_sim.params import VehicleParams
+from vehicle_sim.params import AirframeParams, VehicleParams
 from vehicle_sim.swarm import onboard_config
 from vehicle_sim.vehicle import initial_vehicle_state
 
 m = mavlink2
 
-MAV_RESULTS = {
-    Result.ACCEPTED: m.MAV_RESULT_ACCEPTED,
-    Result.DENIED: m.MAV_RESULT_DENIED,
-    Result.TEMPORARILY_REJECTED: m.MAV_RESULT_TEMPORARILY_REJECTED,
-    Result.UNSUPPORTED: m.MAV_RESULT_UNSUPPORTED,
-}
-FORCE_MAGIC = 21196  # MAV_CMD_COMPONENT_ARM_DISARM param2 for force/kill
+BATTERY_CHECK_TICKS = 100
+"""How often (ticks) the battery's charge level is compared for a warning."""
 ROUTER_WAIT_S = 60.0  # a vehicle may start before the ground station's router  # lockstep: longest wait for a neighbour's state of this tick
 
 
@@ -83,6 +87,8 @@ class VehicleProcess:
         vs = initial_vehicle_state(body, self.params)
         self.state = OnboardState(vs, AgentState(body.pos_enu_m, (0.0, 0.0, 0.0)))
         self.ap = ap_mod.initial_autopilot(body)
+        self.battery = battery.initial_battery(battery.BatteryParams())  # full; cells as default
+        self.battery_level = "ok"
         self.tick = 0
         self.links = [
             UdpMavLink(
@@ -103,8 +109,12 @@ class VehicleProcess:
         self.every = [{n: self._ticks(s) for n, s in d.items()} for d in self.defaults_s]
         """Per link: message name -> period in ticks (0 = off), SET_MESSAGE_INTERVAL."""
         self.pending_once: list[set[str]] = [set(), set()]
-        self.ctx = telemetry.TelemetryContext(self.home, 0)
+        self.ctx = telemetry.TelemetryContext(self.home, 0, telemetry.UID_BASE | self.vid)
         self.ignored_other_target = 0
+        self.retries = [mav_commands.RetryCache(), mav_commands.RetryCache()]
+        """Per link: the last command of each sender, for retries (confirmation > 0)."""
+        self.dropped_setpoints = 0
+        self._warned_frames: set[int] = set()
         self.param_sets: dict[str, float] = {}
         self.param_version = 0
         self._tunables_key: int | None = None
@@ -127,6 +137,9 @@ class VehicleProcess:
             self.fleet_link = FleetLink(self.session, self.fleet, self.vid)
 
     def _ticks(self, interval_s: float) -> int:
+        """Period in ticks; 0 (not streamed) for an interval of 0 or less."""
+        if interval_s <= 0.0:
+            return 0
         return max(1, round(interval_s / self.params.rates.control_dt_s))
 
     @property
@@ -147,12 +160,7 @@ class VehicleProcess:
                     continue
                 kind = msg.get_type()
                 if kind in ("COMMAND_LONG", "COMMAND_INT"):
-                    result = self._command(msg, index)
-                    link.send(
-                        m.MAVLink_command_ack_message(
-                            msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
-                        )
-                    )
+                    self._command(link, index, msg, kind)
                 elif kind == "SET_POSITION_TARGET_LOCAL_NED":
                     self._setpoint(msg)
                 elif kind in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
@@ -162,62 +170,60 @@ class VehicleProcess:
         fl = self.fleet_link
         return fl is not None and fl.ready()
 
-    def _command(self, msg: Any, link_index: int) -> int:
-        body = self.state.vehicle.body
-        c = msg.command
-        p = [msg.param1, msg.param2, msg.param3, msg.param4]
-        if c == m.MAV_CMD_COMPONENT_ARM_DISARM:
-            self.ap, r = ap_mod.arm(self.ap, body, p[0] > 0.5, abs(p[1] - FORCE_MAGIC) < 0.5)
-            return MAV_RESULTS[r]
-        if c == m.MAV_CMD_NAV_TAKEOFF:
-            alt = getattr(msg, "param7", math.nan)
-            rel = alt - self.home.alt_m if math.isfinite(alt) else None
-            self.ap, r = ap_mod.takeoff(self.ap, body, self.tunables().autopilot, rel)
-            return MAV_RESULTS[r]
-        modes = {
-            m.MAV_CMD_NAV_LAND: Mode.LAND,
-            m.MAV_CMD_NAV_RETURN_TO_LAUNCH: Mode.RTL,
-            m.MAV_CMD_MISSION_START: Mode.FORMATION,
-        }
-        if c in modes:
-            self.ap, r = ap_mod.set_mode(
-                self.ap,
-                body,
-                modes[c],
-                self.t_s,
-                self.tunables().autopilot,
-                self._formation_ready(),
-            )
-            return MAV_RESULTS[r]
-        if c == m.MAV_CMD_DO_SET_MODE:
-            mode = telemetry.MODES_BY_PX4.get((int(p[1]), int(p[2])))
-            if mode is None:
-                mode = telemetry.MODES_BY_PX4.get((int(p[1]), 0))
-            if mode is None:
-                return m.MAV_RESULT_DENIED  # a mode we do not fly: bad parameter
-            self.ap, r = ap_mod.set_mode(
-                self.ap, body, mode, self.t_s, self.tunables().autopilot, self._formation_ready()
-            )
-            return MAV_RESULTS[r]
-        if c in (m.MAV_CMD_SET_MESSAGE_INTERVAL, m.MAV_CMD_REQUEST_MESSAGE):
-            name = telemetry.MESSAGE_IDS.get(int(p[0])) if math.isfinite(p[0]) else None
-            if name is None:
-                return m.MAV_RESULT_UNSUPPORTED
-            if c == m.MAV_CMD_REQUEST_MESSAGE:
-                self.pending_once[link_index].add(name)
-                return m.MAV_RESULT_ACCEPTED
-            us = p[1]
-            if not math.isfinite(us):
-                return m.MAV_RESULT_DENIED
-            every = self.every[link_index]  # per link, as PX4 sets it per MAVLink instance
-            if us == 0:
-                every[name] = self._ticks(self.defaults_s[link_index][name])
-            elif us < 0:
-                every[name] = 0  # disabled
-            else:
-                every[name] = self._ticks(us * 1e-6)
-            return m.MAV_RESULT_ACCEPTED
-        return m.MAV_RESULT_UNSUPPORTED
+    def _command(self, link: UdpMavLink, index: int, msg: Any, kind: str) -> None:
+        """One command: execute it (or recognise a retry), then exactly one
+        COMMAND_ACK to its sender, then what it asked to be sent."""
+        c = (
+            mav_commands.from_command_long(msg)
+            if kind == "COMMAND_LONG"
+            else mav_commands.from_command_int(msg)
+        )
+        sender = (msg.get_srcSystem(), msg.get_srcComponent())
+        now = self.clock()  # retries are a wall-clock matter, whatever the sim clock does
+        result = self.retries[index].lookup(sender, c, now)
+        out = None
+        if result is None:
+            body = self.state.vehicle.body
+            before = self.ap
+            out = mav_commands.execute(c, self._command_view())
+            self.ap, result = out.ap, out.result
+            self.retries[index].store(sender, c, result, now)
+            if out.interval is not None:
+                self._set_interval(index, *out.interval)
+            if out.send_once is not None:
+                self.pending_once[index].add(out.send_once)
+        link.send(m.MAVLink_command_ack_message(c.command, result, 0, 0, *sender))
+        if out is not None:
+            landed = body.landed
+            for ev in (*out.events, *events.transition(before, self.ap, landed, landed, True)):
+                self.announce(ev)
+
+    def _command_view(self) -> mav_commands.VehicleView:
+        return mav_commands.VehicleView(
+            self.ap,
+            self.state.vehicle.body,
+            self.t_s,
+            self.tunables().autopilot,
+            self._formation_ready(),
+            self.home,
+            telemetry.MESSAGE_IDS,
+        )
+
+    def _set_interval(self, index: int, name: str, interval_us: float) -> None:
+        """SET_MESSAGE_INTERVAL on one link (PX4 sets rates per MAVLink instance)."""
+        every = self.every[index]
+        if interval_us == 0:
+            every[name] = self._ticks(self.defaults_s[index][name])
+        elif interval_us < 0:
+            every[name] = 0  # disabled
+        else:
+            every[name] = self._ticks(interval_us * 1e-6)
+
+    def announce(self, ev: events.Event) -> None:
+        """A STATUSTEXT on both links."""
+        msg = telemetry.statustext(ev)
+        for link in self.links:
+            link.send(msg)
 
     # --- parameters (devguide parameter protocol) ---------------------------
     def tunables(self) -> parameters.Tunables:
@@ -276,14 +282,15 @@ class VehicleProcess:
         link.send(self._param_value(names.index(name)))
 
     def _setpoint(self, msg: Any) -> None:
-        mask = msg.type_mask
-        vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, msg.yaw)
-        if not all(math.isfinite(v) for v in vals):
+        sp, why = mav_commands.decode_setpoint(msg, self.t_s)
+        if sp is not None:
+            self.ap = ap_mod.offboard_setpoint(self.ap, sp)
             return
-        pos = None if mask & 0b111 else frames.ned_to_enu((msg.x, msg.y, msg.z))
-        vel = None if mask & 0b111000 else frames.ned_to_enu((msg.vx, msg.vy, msg.vz))
-        yaw = None if mask & (1 << 10) else frames.heading_ned_to_yaw_enu(msg.yaw)
-        self.ap = ap_mod.offboard_setpoint(self.ap, OffboardSetpoint(pos, vel, yaw, self.t_s))
+        self.dropped_setpoints += 1
+        frame = msg.coordinate_frame
+        if why is not None and frame not in self._warned_frames and len(self._warned_frames) < 8:
+            self._warned_frames.add(frame)  # one STATUSTEXT per unsupported frame
+            self.announce(events.rejection("Setpoint", why))
 
     # --- one tick --------------------------------------------------------------
     def _inputs(
@@ -334,6 +341,7 @@ class VehicleProcess:
         """One control tick from t_s to t_s + dt."""
         fl = self.fleet_link
         obstacles = fl.obstacles() if fl is not None else ()
+        ap_before, landed_before = self.ap, self.state.vehicle.body.landed
         self.state, self.ap, info = vehicle_tick(
             self.state,
             self.ap,
@@ -349,12 +357,30 @@ class VehicleProcess:
             | int(info.prohibited_vehicle) << 1
             | int(info.prohibited_obstacle) << 2
         )
+        body = self.state.vehicle.body
+        if events.changed(ap_before, self.ap, landed_before, body.landed):
+            for ev in events.transition(ap_before, self.ap, landed_before, body.landed, False):
+                self.announce(ev)
+        bp = self.tunables().battery
+        self.battery = battery.step(
+            self.battery, body.rotor_radps, self.params.rates.control_dt_s, self._air(), bp
+        )
         self.tick += 1
+        if self.tick % BATTERY_CHECK_TICKS == 0:
+            level = battery.charge_level(self.battery, bp)
+            warning = events.battery_event(self.battery_level, level)
+            self.battery_level = level
+            if warning is not None:
+                self.announce(warning)
+
+    def _air(self) -> AirframeParams:
+        return self._config().vehicle.airframe
 
     def send_telemetry(self) -> None:
         """The messages due at this tick on each link (stamped with the simulated
         time t_s); a message due on both links is built once."""
         body = self.state.vehicle.body
+        bp = self.tunables().battery
         built: dict[str, Any] = {}
         for index, link in enumerate(self.links):
             every, once = self.every[index], self.pending_once[index]
@@ -363,7 +389,9 @@ class VehicleProcess:
             once.clear()
             for name in due:
                 if name not in built:
-                    built[name] = telemetry.build(name, self.ap, body, self.ctx, self.t_s)
+                    built[name] = telemetry.build(
+                        name, self.ap, body, self.ctx, self.t_s, self.battery, bp
+                    )
                 if built[name] is not None:
                     link.send(built[name])
         gcs_every = self.every[1].get("LOCAL_POSITION_NED", 2)
@@ -412,16 +440,18 @@ class VehicleProcess:
             fl.poll()
             tick_msg = next((t for t in fl.ticks if t.tick == self.tick), None)
             fl.ticks = [t for t in fl.ticks if t.tick > self.tick]
+            # the link stays alive on the wall clock too, ticking or not (a slow
+            # lockstep or a MAVLink flood must not starve the heartbeat; not part
+            # of the recorded stream)
+            now = self.clock()
+            if now - last_beat >= 1.0:
+                beat = telemetry.heartbeat(self.ap)
+                for link in self.links:
+                    link.send(beat)
+                last_beat = now
             if tick_msg is None:
-                # between ticks the link stays alive on the wall clock: heartbeats
-                # (not part of the recorded stream) and, until the first tick, the
-                # initial state for late subscribers
-                now = self.clock()
-                if now - last_beat >= 1.0:
-                    beat = telemetry.heartbeat(self.ap)
-                    for link in self.links:
-                        link.send(beat)
-                    last_beat = now
+                # between ticks: until the first tick, the initial state for late
+                # subscribers
                 if self.tick == 0 and now - last_state >= 0.1:
                     self.publish_state()
                     last_state = now

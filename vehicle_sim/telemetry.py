@@ -3,7 +3,20 @@
 Frames: the core works in ENU/FLU; MAVLink wants NED/FRD. Every conversion goes
 through protocol.frames. LOCAL_POSITION_NED is about the fleet's common origin
 (the geodetic home every vehicle is given), HOME_POSITION is the vehicle's own
-launch point in that frame. Default rates follow a PX4 SITL's onboard link.
+launch point in that frame; GLOBAL_POSITION_INT is the same point as
+LOCAL_POSITION_NED, exactly converted (WGS-84), relative_alt the height above
+HOME_POSITION. Heading: GLOBAL_POSITION_INT.hdg and ATTITUDE.yaw are the NED
+yaw (from north, clockwise; a vehicle whose ENU yaw is 0 faces east: 90 deg).
+
+Streams (default rates per link in DEFAULT_INTERVALS_S / GCS_LINK_INTERVALS_S,
+each changed by SET_MESSAGE_INTERVAL and sent once by REQUEST_MESSAGE):
+HEARTBEAT, SYS_STATUS (sensor bits; the pre-arm bit is healthy when an arm
+request would be accepted; battery voltage, current and remaining charge),
+EXTENDED_SYS_STATE, ATTITUDE, ATTITUDE_QUATERNION, LOCAL_POSITION_NED,
+GLOBAL_POSITION_INT, GPS_RAW_INT, HOME_POSITION, BATTERY_STATUS (the model of
+vehicle_sim.battery). AUTOPILOT_VERSION is sent on request only (interval 0
+by default): its capability bits claim only what this vehicle implements.
+STATUSTEXT carries vehicle_sim.events.
 """
 
 from __future__ import annotations
@@ -14,8 +27,11 @@ from typing import Any
 
 from protocol import frames
 from protocol.mavlink import mavlink2, px4_custom_mode
+from vehicle_sim import battery
 from vehicle_sim.autopilot import AutopilotState, Mode
+from vehicle_sim.battery import BatteryParams, BatteryState
 from vehicle_sim.dynamics import RigidBodyState
+from vehicle_sim.events import Event
 
 m = mavlink2
 
@@ -41,8 +57,11 @@ DEFAULT_INTERVALS_S: dict[str, float] = {
     "GLOBAL_POSITION_INT": 0.02,
     "GPS_RAW_INT": 0.2,
     "HOME_POSITION": 2.0,
+    "BATTERY_STATUS": 1.0,
+    "AUTOPILOT_VERSION": 0.0,
 }
-"""The API link's streams (where MAVSDK and MAVProxy connect), PX4 SITL-like."""
+"""The API link's streams (where MAVSDK and MAVProxy connect), PX4 SITL-like;
+0.0: not streamed, sent on request (REQUEST_MESSAGE) or after a SET_MESSAGE_INTERVAL."""
 
 GCS_LINK_INTERVALS_S: dict[str, float] = {
     **DEFAULT_INTERVALS_S,
@@ -66,16 +85,40 @@ _SENSORS = (
     | m.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
     | m.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
     | m.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | m.MAV_SYS_STATUS_SENSOR_BATTERY
     | m.MAV_SYS_STATUS_PREARM_CHECK
 )
+
+CAPABILITIES = (
+    m.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | m.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    | m.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+)
+"""AUTOPILOT_VERSION.capabilities: MAVLink 2 framing, bytewise parameters,
+COMMAND_INT, SET_POSITION_TARGET_LOCAL_NED. Not claimed: missions
+(MISSION_INT/FLOAT), FTP, SET_ATTITUDE_TARGET, SET_POSITION_TARGET_GLOBAL_INT,
+terrain, flight termination, fences, rally points, C-cast parameters."""
+SOFTWARE_VERSION = (0, 1, 0)
+"""The project's version (pyproject.toml), in AUTOPILOT_VERSION.flight_sw_version."""
+UID_BASE = 0x5357_4D53_0000_0000  # "SWMS": swarm-sitl; the vehicle id is the low bits
+
+_UINT16_UNKNOWN = 0xFFFF
+_INT16_UNKNOWN = 0x7FFF
+_CHARGE_STATES = {
+    "ok": m.MAV_BATTERY_CHARGE_STATE_OK,
+    "low": m.MAV_BATTERY_CHARGE_STATE_LOW,
+    "critical": m.MAV_BATTERY_CHARGE_STATE_CRITICAL,
+    "empty": m.MAV_BATTERY_CHARGE_STATE_EMERGENCY,
+}
 
 
 @dataclass(frozen=True)
 class TelemetryContext:
     home: frames.Home
     t_boot_ms: int
-    battery_remaining_pct: int = 100
-    battery_voltage_mv: int = 4000
+    uid: int = UID_BASE
+    """AUTOPILOT_VERSION.uid: unique per vehicle."""
 
 
 def heartbeat(ap: AutopilotState) -> Any:
@@ -93,15 +136,29 @@ def heartbeat(ap: AutopilotState) -> Any:
     )
 
 
-def sys_status(ctx: TelemetryContext) -> Any:
+def _remaining_pct(bat: BatteryState, bp: BatteryParams) -> int:
+    return round(100.0 * battery.state_of_charge(bat, bp))
+
+
+def sys_status(
+    ap: AutopilotState, body: RigidBodyState, bat: BatteryState, bp: BatteryParams
+) -> Any:
+    """Sensors present, enabled and healthy; the pre-arm check passes when an
+    arm request would be accepted (on the ground, or armed already); battery
+    unhealthy at the critical level."""
+    health = _SENSORS
+    if not (ap.armed or body.landed):
+        health &= ~m.MAV_SYS_STATUS_PREARM_CHECK
+    if battery.charge_level(bat, bp) in ("critical", "empty"):
+        health &= ~m.MAV_SYS_STATUS_SENSOR_BATTERY
     return m.MAVLink_sys_status_message(
         _SENSORS,
         _SENSORS,
-        _SENSORS,
+        health,
         200,
-        ctx.battery_voltage_mv,
-        -1,
-        ctx.battery_remaining_pct,
+        min(0xFFFE, round(bat.voltage_v * 1000.0)),
+        min(0x7FFF, round(bat.current_a * 100.0)),
+        _remaining_pct(bat, bp),
         0,
         0,
         0,
@@ -109,6 +166,42 @@ def sys_status(ctx: TelemetryContext) -> Any:
         0,
         0,
     )
+
+
+def battery_status(bat: BatteryState, bp: BatteryParams) -> Any:
+    """BATTERY_STATUS: cell voltages (equal shares), current, consumption, charge."""
+    n = min(bp.cells, 10)
+    cell_mv = min(0xFFFE, round(bat.voltage_v / bp.cells * 1000.0))
+    volts = [cell_mv] * n + [_UINT16_UNKNOWN] * (10 - n)
+    left = battery.time_remaining_s(bat, bp)
+    return m.MAVLink_battery_status_message(
+        0,
+        m.MAV_BATTERY_FUNCTION_ALL,
+        m.MAV_BATTERY_TYPE_LIPO,
+        _INT16_UNKNOWN,  # temperature not modelled
+        volts,
+        min(0x7FFF, round(bat.current_a * 100.0)),
+        round(bat.consumed_mah),
+        round(bat.energy_j / 100.0),  # hJ
+        _remaining_pct(bat, bp),
+        0 if left is None else min(2**31 - 1, round(left)),  # 0: no estimate
+        _CHARGE_STATES[battery.charge_level(bat, bp)],
+        [0, 0, 0, 0],
+        0,
+        0,
+    )
+
+
+def autopilot_version(ctx: TelemetryContext) -> Any:
+    major, minor, patch = SOFTWARE_VERSION
+    sw = major << 24 | minor << 16 | patch << 8 | m.FIRMWARE_VERSION_TYPE_DEV
+    return m.MAVLink_autopilot_version_message(
+        CAPABILITIES, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, ctx.uid, [0] * 18
+    )
+
+
+def statustext(ev: Event) -> Any:
+    return m.MAVLink_statustext_message(int(ev.severity), ev.text.encode("ascii")[:50], 0, 0)
 
 
 def extended_sys_state(ap: AutopilotState, body: RigidBodyState) -> Any:
@@ -203,14 +296,24 @@ def home_position(ctx: TelemetryContext, home_enu_m: tuple[float, float, float])
 
 
 def build(
-    name: str, ap: AutopilotState, body: RigidBodyState, ctx: TelemetryContext, t_s: float
+    name: str,
+    ap: AutopilotState,
+    body: RigidBodyState,
+    ctx: TelemetryContext,
+    t_s: float,
+    bat: BatteryState,
+    bp: BatteryParams,
 ) -> Any | None:
     """The named message now, or None if this vehicle cannot send it."""
     t_ms = ctx.t_boot_ms + round(t_s * 1000.0)
     if name == "HEARTBEAT":
         return heartbeat(ap)
     if name == "SYS_STATUS":
-        return sys_status(ctx)
+        return sys_status(ap, body, bat, bp)
+    if name == "BATTERY_STATUS":
+        return battery_status(bat, bp)
+    if name == "AUTOPILOT_VERSION":
+        return autopilot_version(ctx)
     if name == "EXTENDED_SYS_STATE":
         return extended_sys_state(ap, body)
     if name == "ATTITUDE":

@@ -1,0 +1,408 @@
+"""MAVProxy (the `mavproxy` package), driven non-interactively through its stdin,
+flies a real vehicle process, and downloads the parameters of one vehicle of a
+running multi-vehicle launch while our ground station flies it.
+
+MAVProxy connects as the port plan says (`PortPlan.mavproxy_master(i)`: it sends
+to the vehicle's ground-station link, which answers the address it heard from).
+Each command is written to MAVProxy's stdin once the previous step is seen done,
+and every step is checked twice: in MAVProxy's output, and in what the vehicle
+itself reports to a second, plain MAVLink endpoint (`Listener`, pymavlink's parser
+on a raw socket) bound on the vehicle's API link. MAVProxy runs in `tmp_path`, where
+it writes its state files (mav.tlog, mav.parm).
+
+PX4 conventions (the vehicle presents itself as PX4): `long NAV_TAKEOFF` with NaN
+altitude takes MIS_TAKEOFF_ALT (MAVProxy's `takeoff ALT` sends an ArduPilot-style
+relative altitude in param7, which PX4 reads as AMSL), `long NAV_LAND` lands
+(`land` sends ArduPilot's DO_LAND_START), `long DO_SET_MODE 129 main sub` sets a
+PX4 mode (MAVProxy 1.8.75's `mode NAME` fails for every PX4 mode with "required
+argument is not a float"; see shared/notes/mavlink-clients.md, section 3).
+
+The mavproxy package is a test dependency (pyproject `test` extra): without it
+this module fails at import, it is never skipped.
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import re
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import MAVProxy  # noqa: F401  (the client under test must be installed: fail, not skip)
+import pytest
+
+from protocol.mavlink import mavlink2, new_parser, param_id_str, parse_datagram, px4_custom_mode
+from protocol.ports import PortPlan, free_port_offset
+from swarm_sitl.bench import fleet_scenario_text
+
+ROOT = Path(__file__).resolve().parents[1]
+CLI = [sys.executable, "-m", "swarm_sitl.cli"]
+m = mavlink2
+
+STARTUP_S = 90.0  # a vehicle process imports numpy/scipy/trimesh: slow on a loaded VM
+STEP_S = 60.0  # any one flight phase (the slowest, landing from 3.5 m, takes ~8 s)
+ARMED = m.MAV_MODE_FLAG_SAFETY_ARMED
+
+
+class Listener:
+    """A plain MAVLink endpoint (pymavlink's parser on a raw UDP socket) bound where
+    a vehicle link sends, read by a thread:
+    the latest message of each kind from the vehicle, every PARAM_VALUE, and the
+    sequence of (armed, custom_mode) states its heartbeats showed."""
+
+    def __init__(self, port: int, vehicle_sysid: int) -> None:
+        self.vid = vehicle_sysid
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", port))
+        self.sock.settimeout(0.1)
+        self._rx = new_parser()
+        self._tx = new_parser(201, 190)  # a system id no other client here uses
+        self.latest: dict[str, Any] = {}
+        self.params: dict[str, Any] = {}
+        self.modes: list[tuple[bool, int]] = []
+        self.peer: tuple[str, int] | None = None
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            msgs, _ = parse_datagram(self._rx, data)
+            for msg in msgs:
+                if msg.get_srcSystem() != self.vid or msg.get_srcComponent() != 1:
+                    continue
+                kind = msg.get_type()
+                self.peer = addr
+                self.latest[kind] = msg
+                if kind == "PARAM_VALUE":
+                    self.params[param_id_str(msg.param_id)] = msg
+                elif kind == "HEARTBEAT":
+                    state = (bool(msg.base_mode & ARMED), msg.custom_mode)
+                    if not self.modes or self.modes[-1] != state:
+                        self.modes.append(state)
+
+    def wait(self, kind: str, cond: Callable[[Any], bool], timeout_s: float) -> Any:
+        deadline = time.monotonic() + timeout_s
+        msg = None
+        while time.monotonic() < deadline:
+            msg = self.latest.get(kind)
+            if msg is not None and cond(msg):
+                return msg
+            time.sleep(0.02)
+        raise AssertionError(f"listener: no matching {kind} in {timeout_s} s, last {msg}")
+
+    def send(self, msg: Any) -> None:
+        assert self.peer is not None, "the vehicle has not been heard yet"
+        with self._lock:
+            self.sock.sendto(msg.pack(self._tx), self.peer)
+
+    def read_param(self, name: str, timeout_s: float = 10.0) -> float:
+        """The value the vehicle holds now (PARAM_REQUEST_READ by name, retried)."""
+        deadline = time.monotonic() + timeout_s
+        self.params.pop(name, None)
+        while time.monotonic() < deadline:
+            self.send(m.MAVLink_param_request_read_message(self.vid, 1, name.encode(), -1))
+            end = time.monotonic() + 1.0
+            while time.monotonic() < end:
+                if name in self.params:
+                    return float(self.params[name].param_value)
+                time.sleep(0.02)
+        raise AssertionError(f"listener: no PARAM_VALUE {name} in {timeout_s} s")
+
+    def all_params(self, timeout_s: float = 20.0) -> dict[str, float]:
+        """The vehicle's whole parameter set (PARAM_REQUEST_LIST, missing indices
+        read one by one), checked for a consistent count and indices 0..count-1."""
+        self.params.clear()
+        self.send(m.MAVLink_param_request_list_message(self.vid, 1))
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            got = dict(self.params)
+            counts = {p.param_count for p in got.values()}
+            if got and len(counts) == 1 and len(got) == counts.pop():
+                assert sorted(p.param_index for p in got.values()) == list(range(len(got)))
+                return {name: float(p.param_value) for name, p in got.items()}
+            time.sleep(0.5)
+            if got:
+                seen = {p.param_index for p in got.values()}
+                count = next(iter(got.values())).param_count
+                for i in sorted(set(range(count)) - seen):
+                    self.send(m.MAVLink_param_request_read_message(self.vid, 1, b"", i))
+        raise AssertionError(f"listener: parameter list incomplete ({len(self.params)})")
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
+        self.sock.close()
+
+
+def _stop(proc: subprocess.Popen[Any], timeout_s: float = 30.0) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=10)
+
+
+@contextmanager
+def _process(args: list[str], log: Path) -> Iterator[subprocess.Popen[bytes]]:
+    """A child process (output to `log`), terminated and reaped however the test ends."""
+    with log.open("wb") as out:
+        proc = subprocess.Popen(args, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT)
+        try:
+            yield proc
+        finally:
+            _stop(proc)
+
+
+class MavProxy:
+    """MAVProxy as a child process: commands go to its stdin, its output is read
+    line by line by a thread (kept in `lines`, and in `log`)."""
+
+    def __init__(self, master: str, state_dir: Path) -> None:
+        self.state_dir = state_dir
+        self.lines: list[str] = []
+        self.after = 0
+        self.ended_on_eof = False
+        self._q: queue.Queue[str] = queue.Queue()
+        args = [
+            sys.executable,
+            "-m",
+            "MAVProxy.mavproxy",
+            f"--master={master}",
+            f"--state-basedir={state_dir}",
+            "--default-modules=",  # no console, map or other GUI module
+            "--load-module=param,mode,arm,cmdlong,misc",
+        ]
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}  # lines as they are printed
+        self.proc = subprocess.Popen(
+            args,
+            cwd=state_dir,  # its state files land here
+            env=env,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self._q.put(line.rstrip("\n"))
+
+    def _pull(self, timeout_s: float) -> None:
+        try:
+            self.lines.append(self._q.get(timeout=timeout_s))
+        except queue.Empty:
+            return
+        while not self._q.empty():
+            self.lines.append(self._q.get_nowait())
+
+    def mark(self) -> int:
+        """A cursor: `expect` after it sees only what came later."""
+        self._pull(0.0)
+        return len(self.lines)
+
+    def send(self, command: str) -> int:
+        at = self.mark()
+        assert self.proc.stdin is not None and self.proc.poll() is None, "MAVProxy exited"
+        self.proc.stdin.write(command + "\n")
+        self.proc.stdin.flush()
+        return at
+
+    def expect(self, pattern: str, since: int, timeout_s: float) -> re.Match[str]:
+        """The first output line after cursor `since` matching `pattern`; the cursor
+        just past it is left in `after` (to expect what must come later)."""
+        rx = re.compile(pattern)
+        deadline = time.monotonic() + timeout_s
+        start = since
+        while True:
+            for i in range(start, len(self.lines)):
+                found = rx.search(self.lines[i])
+                if found:
+                    self.after = i + 1
+                    return found
+            start = max(start, len(self.lines))
+            if time.monotonic() > deadline:
+                tail = "\n".join(self.lines[-40:])
+                raise AssertionError(f"MAVProxy printed no {pattern!r} in {timeout_s} s:\n{tail}")
+            self._pull(0.1)
+
+    def close(self) -> None:
+        """End of input: MAVProxy exits on EOF (`ended_on_eof`); stopped if it does not."""
+        try:
+            if self.proc.stdin is not None and self.proc.poll() is None:
+                self.proc.stdin.close()
+            self.proc.wait(timeout=20)
+            self.ended_on_eof = True
+        except (OSError, subprocess.TimeoutExpired):
+            pass
+        _stop(self.proc, 20.0)
+        self._reader.join(timeout=5)
+        (self.state_dir / "mavproxy-output.txt").write_text("\n".join(self.lines) + "\n")
+
+
+@contextmanager
+def _mavproxy(master: str, state_dir: Path) -> Iterator[MavProxy]:
+    mp = MavProxy(master, state_dir)
+    try:
+        yield mp
+    finally:
+        mp.close()
+
+
+def _saved_params(path: Path) -> dict[str, float]:
+    """mav.parm as MAVProxy saves it: `NAME value` per line."""
+    out = {}
+    for line in path.read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            name, value = line.split()[:2]
+            out[name] = float(value)
+    return out
+
+
+def _check_param_download(mp: MavProxy, listener: Listener, vid: int, since: int) -> None:
+    """MAVProxy detected the vehicle and holds its whole parameter set, as the
+    vehicle reports it to another client."""
+    mp.expect(rf"Detected vehicle {vid}:1 on link 0", since, STARTUP_S)
+    count = int(mp.expect(r"Received (\d+) parameters", since, STEP_S).group(1))
+    vehicle = listener.all_params()
+    assert count == len(vehicle) == listener.params["MIS_TAKEOFF_ALT"].param_count
+    saved_path = Path(mp.expect(rf"Saved {count} parameters to (\S+)", since, 10.0)[1])
+    assert saved_path.is_relative_to(mp.state_dir)  # its state files stay in tmp_path
+    saved = _saved_params(saved_path)
+    assert saved.keys() == vehicle.keys()
+    for name, value in vehicle.items():
+        assert saved[name] == pytest.approx(value, abs=1e-5), name
+
+
+def test_mavproxy_detects_downloads_arms_takes_off_changes_mode_and_lands(
+    tmp_path: Path,
+) -> None:
+    offset = free_port_offset(1)
+    plan = PortPlan(offset)
+    listener = Listener(plan.vehicle_api_remote(1)[1], 1)  # where MAVSDK would listen
+    args = [*CLI, "vehicle", "--id", "1", "--port-offset", str(offset), "--start=1,-2,0"]
+    try:
+        with (
+            _process(args, tmp_path / "vehicle.log") as vehicle,
+            _mavproxy(plan.mavproxy_master(1), tmp_path) as mp,
+        ):
+            listener.wait("HEARTBEAT", lambda h: True, STARTUP_S)
+            _check_param_download(mp, listener, 1, 0)
+
+            # a parameter set through MAVProxy is what the vehicle then holds
+            takeoff_alt_m = 3.5
+            mp.send(f"param set MIS_TAKEOFF_ALT {takeoff_alt_m}")  # sent from its idle loop
+            deadline = time.monotonic() + 20.0
+            while listener.read_param("MIS_TAKEOFF_ALT") != pytest.approx(takeoff_alt_m):
+                assert time.monotonic() < deadline, "MAVProxy's param set never arrived"
+                time.sleep(0.2)
+            at = mp.send("param fetch MIS_TAKEOFF_ALT")  # and MAVProxy reads it back
+            mp.expect(rf"MIS_TAKEOFF_ALT = {takeoff_alt_m:.7f}", at, 10.0)
+
+            at = mp.send("arm throttle")
+            mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED", at, 10.0)
+            mp.expect(r"\bARMED$", at, 10.0)
+            listener.wait("HEARTBEAT", lambda h: h.base_mode & ARMED, 10.0)
+
+            # PX4 takeoff: NaN altitude, the vehicle climbs to MIS_TAKEOFF_ALT, then holds
+            at = mp.send("long NAV_TAKEOFF 0 0 0 nan nan nan nan")
+            mp.expect(r"NAV_TAKEOFF: ACCEPTED", at, 10.0)
+            mp.expect(r"Mode TAKEOFF", at, 10.0)
+            mp.expect(r"Mode LOITER", mp.after, STEP_S)  # then PX4 AUTO.LOITER: Hold
+            listener.wait(  # settled at the height (MAVProxy's view may lag a little)
+                "LOCAL_POSITION_NED",
+                lambda p: abs(p.z + takeoff_alt_m) < 0.05 and abs(p.vz) < 0.05,
+                STEP_S,
+            )
+            assert (True, px4_custom_mode(4, 2)) in listener.modes
+            at = mp.send("status GLOBAL_POSITION_INT")
+            rel_mm = int(mp.expect(r"GLOBAL_POSITION_INT \{.*relative_alt : (-?\d+)", at, 10.0)[1])
+            assert abs(rel_mm / 1000.0 - takeoff_alt_m) < 0.1
+
+            # change mode: PX4 Position (main 3), custom mode + armed flags (129)
+            at = mp.send("long DO_SET_MODE 129 3 0")
+            mp.expect(r"DO_SET_MODE: ACCEPTED", at, 10.0)
+            mp.expect(r"Mode POSCTL", at, 10.0)
+            listener.wait("HEARTBEAT", lambda h: h.custom_mode == px4_custom_mode(3, 0), 10.0)
+
+            # land: the vehicle touches down and disarms by itself
+            at = mp.send("long NAV_LAND")
+            mp.expect(r"NAV_LAND: ACCEPTED", at, 10.0)
+            mp.expect(r"Mode LAND", at, 10.0)
+            mp.expect(r"\bDISARMED$", mp.after, STEP_S)
+            listener.wait(
+                "EXTENDED_SYS_STATE", lambda s: s.landed_state == m.MAV_LANDED_STATE_ON_GROUND, 10.0
+            )
+            hb = listener.wait("HEARTBEAT", lambda h: not h.base_mode & ARMED, 10.0)
+            assert hb.custom_mode == px4_custom_mode(4, 3)  # Hold, on the ground
+            pos = listener.latest["LOCAL_POSITION_NED"]
+            assert abs(pos.x - -2.0) < 0.2 and abs(pos.y - 1.0) < 0.2 and abs(pos.z) < 0.1
+            at = mp.send("status EXTENDED_SYS_STATE")
+            mp.expect(rf"landed_state : {m.MAV_LANDED_STATE_ON_GROUND}\b", at, 10.0)
+            assert vehicle.poll() is None, "the vehicle process died"
+        assert mp.ended_on_eof  # non-interactive use ends with its input
+        assert vehicle.returncode == 0, (tmp_path / "vehicle.log").read_text()[-2000:]
+        assert (tmp_path / "mav.tlog").stat().st_size > 0  # its state went to tmp_path
+    finally:
+        listener.close()
+
+
+@pytest.mark.slow
+def test_mavproxy_downloads_the_parameters_of_one_vehicle_of_a_launch_beside_our_gcs(
+    tmp_path: Path,
+) -> None:
+    offset = free_port_offset(2)
+    plan = PortPlan(offset)
+    scn = tmp_path / "fleet-2.toml"
+    scn.write_text(fleet_scenario_text(2, 60.0))
+    out = tmp_path / "launch"
+    args = [*CLI, "launch", str(scn), "--clock", "realtime", "--out", str(out)]
+    args += ["--port-offset", str(offset), "--no-web"]
+    log = tmp_path / "launch.log"
+    # vehicle 2's API link is free in a launch (MAVSDK's place): the listener sits there
+    listener = Listener(plan.vehicle_api_remote(2)[1], 2)
+    state_dir = tmp_path / "mavproxy"
+    state_dir.mkdir()
+    try:
+        with _process(args, log) as launch:
+            # the ground station arms the fleet and starts formation flight (Mission)
+            listener.wait(
+                "HEARTBEAT",
+                lambda h: h.base_mode & ARMED and h.custom_mode == px4_custom_mode(4, 4),
+                STARTUP_S,
+            )
+            with _mavproxy(plan.mavproxy_master(2), state_dir) as mp:
+                mp.expect(r"Mode MISSION", 0, STARTUP_S)
+                _check_param_download(mp, listener, 2, 0)
+                at = mp.send("status EXTENDED_SYS_STATE")
+                mp.expect(rf"landed_state : {m.MAV_LANDED_STATE_IN_AIR}\b", at, 10.0)
+            # the ground station's mission goes on to its end: landing, results
+            try:
+                launch.wait(timeout=300)
+            except subprocess.TimeoutExpired:
+                raise AssertionError("the launch did not finish") from None
+        assert launch.returncode == 0, log.read_text()[-3000:]
+        assert (out / "metrics.json").is_file()
+        assert (out / "tlogs" / "vehicle-2.tlog").stat().st_size > 0
+    finally:
+        listener.close()
