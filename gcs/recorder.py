@@ -91,31 +91,37 @@ class TelemetryRecorder:
                 merged[slot] = merged.get(slot, 0) | value
             self.avoid[vid] = merged
 
-    def sample_times_ms(self, until_ms: int | None = None) -> list[int]:
-        """Times at which every vehicle reported its position (up to until_ms)."""
-        sets = [set(self.pos[v]) for v in range(1, self.n_vehicles + 1)]
+    def sample_times_ms(
+        self, until_ms: int | None = None, vids: list[int] | None = None
+    ) -> list[int]:
+        """Times at which every vehicle (of `vids`) reported its position (up to until_ms)."""
+        vids = list(range(1, self.n_vehicles + 1)) if vids is None else vids
+        sets = [set(self.pos[v]) for v in vids]
         times = sorted(set.intersection(*sets)) if sets and all(sets) else []
         return [t for t in times if until_ms is None or t <= until_ms]
 
-    def arrays(self, scn: Scenario, until_ms: int | None = None) -> dict[str, np.ndarray]:
-        times = self.sample_times_ms(until_ms)
-        n = self.n_vehicles
+    def arrays(
+        self, scn: Scenario, until_ms: int | None = None, vids: list[int] | None = None
+    ) -> dict[str, np.ndarray]:
+        """The trajectory.npz arrays of `vids` (default: every vehicle), columns in
+        that order; `vehicle_ids` says which vehicle each column is."""
+        vids = list(range(1, self.n_vehicles + 1)) if vids is None else vids
+        times = self.sample_times_ms(until_ms, vids)
+        n = len(vids)
+        cols = [v - 1 for v in vids]
         t = np.asarray(times, dtype=float) / 1000.0
-        pos = np.array([[self.pos[v][ms] for v in range(1, n + 1)] for ms in times], dtype=float)
-        vel = np.array([[self.vel[v][ms] for v in range(1, n + 1)] for ms in times], dtype=float)
+        pos = np.array([[self.pos[v][ms] for v in vids] for ms in times], dtype=float)
+        vel = np.array([[self.vel[v][ms] for v in vids] for ms in times], dtype=float)
         nan4 = (np.nan,) * 4
-        quat = np.array(
-            [[self.quat[v].get(ms, nan4) for v in range(1, n + 1)] for ms in times], dtype=float
-        )
-        flags = np.array(
-            [[self.avoid[v].get(ms, 0) for v in range(1, n + 1)] for ms in times], dtype=np.int64
-        )
+        quat = np.array([[self.quat[v].get(ms, nan4) for v in vids] for ms in times], dtype=float)
+        flags = np.array([[self.avoid[v].get(ms, 0) for v in vids] for ms in times], dtype=np.int64)
         nan3 = (np.nan,) * 3
-        dhat = np.array(
-            [[self.dhat[v].get(ms, nan3) for v in range(1, n + 1)] for ms in times], dtype=float
-        )
+        dhat = np.array([[self.dhat[v].get(ms, nan3) for v in vids] for ms in times], dtype=float)
         leaders = [scn.leader.at(x) for x in t]
-        slots = [slots_at(ls, scn.schedule.offsets_at(x)) for ls, x in zip(leaders, t, strict=True)]
+        slots = [
+            [slots_at(ls, scn.schedule.offsets_at(x))[c] for c in cols]
+            for ls, x in zip(leaders, t, strict=True)
+        ]
         poses = [[ob.pose_at(x) for ob in scn.obstacles] for x in t]
         m = len(scn.obstacles)
         out: dict[str, np.ndarray] = {
@@ -144,7 +150,7 @@ class TelemetryRecorder:
                 [[y for _, y in row] for row in poses], dtype=float
             ).reshape(len(t), m),
             "obstacle_names": np.asarray([o.name for o in scn.obstacles], dtype=str),
-            "vehicle_ids": np.arange(1, n + 1),
+            "vehicle_ids": np.asarray(vids, dtype=np.int64),
             "formation_switch_times_s": np.asarray(scn.schedule.switch_times_s(), dtype=float),
         }
         for k, ob in enumerate(scn.obstacles):

@@ -69,6 +69,9 @@ class GroundStation:
     clock: Callable[[], float] = time.monotonic
     log: Callable[[str], None] = print
     states: dict[int, dict[int, payloads.VehicleState]] = field(default_factory=dict)
+    lost: dict[int, float] = field(default_factory=dict)
+    """Vehicles whose heartbeat stopped, with the mission time it was noticed."""
+    last_tick: int = 0
     web: WebHook | None = None
 
     def __post_init__(self) -> None:
@@ -132,6 +135,35 @@ class GroundStation:
             self._publish_leader_if_due()
         self.hub.poll()
         self._poll_zenoh()
+        self._check_links()
+
+    def active(self) -> list[int]:
+        """The vehicles of the scenario not marked lost, in id order."""
+        return [v for v in range(1, self.scenario.n_vehicles + 1) if v not in self.lost]
+
+    def _check_links(self) -> None:
+        """A vehicle with no heartbeat for HEARTBEAT_TIMEOUT_S (3 s) is lost: it
+        leaves the clock's wait, the proximity feed, the commands and the
+        metrics; it comes back when its heartbeats do."""
+        now = self.clock()
+        for vid, link in self.hub.vehicles.items():
+            if not 1 <= vid <= self.scenario.n_vehicles or link.last_heartbeat_s < -1e8:
+                continue  # not ours, or no heartbeat yet: it cannot have stopped
+            alive = link.alive(now)
+            if not alive and vid not in self.lost:
+                self.lost[vid] = self._now_s()
+                self.log(
+                    f"gcs: vehicle {vid} lost (no heartbeat for 3 s) at t = {self.lost[vid]:.1f} s"
+                )
+            elif alive and vid in self.lost:
+                del self.lost[vid]
+                self.log(f"gcs: vehicle {vid} is back at t = {self._now_s():.1f} s")
+
+    def _now_s(self) -> float:
+        """Mission time: the wall clock's in real time, the last tick's in lockstep."""
+        if self.mission_t0 is not None:
+            return self.mission_time_s()
+        return self.last_tick * self.scenario.vehicle.rates.control_dt_s
         if self.web is not None:
             self.web.update(self.clock())
 
@@ -222,9 +254,8 @@ class GroundStation:
         """Send one command to every vehicle (or to `targets`) and wait until each
         accepts it; TEMPORARILY_REJECTED (e.g. the formation data not yet
         received) is retried."""
-        n = self.scenario.n_vehicles
         deadline = self.clock() + retry_s
-        pending = set(range(1, n + 1) if targets is None else targets)
+        pending = set(self.active() if targets is None else targets) - set(self.lost)
         while pending:
             cmds = {vid: self.hub.command(vid, command, *params) for vid in sorted(pending)}
             batch = list(cmds.values())
@@ -234,7 +265,7 @@ class GroundStation:
 
             self._wait(settled, 30.0, f"{what} acknowledgements")
             for vid, c in cmds.items():
-                if c.result == m.MAV_RESULT_ACCEPTED:
+                if c.result == m.MAV_RESULT_ACCEPTED or vid in self.lost:
                     pending.discard(vid)
                 elif c.result not in (m.MAV_RESULT_TEMPORARILY_REJECTED, None):
                     raise StationError(f"vehicle {vid} refused {what} (MAV_RESULT {c.result})")
@@ -260,7 +291,7 @@ class GroundStation:
         # let the last telemetry arrive
         end_ms = round(n_ticks * dt * 1000)
         self._wait(
-            lambda: all(end_ms in self.recorder.pos[v] for v in range(1, n + 1)),
+            lambda: all(end_ms in self.recorder.pos[v] for v in self.active()),
             10.0,
             "the last telemetry",
         )
@@ -271,12 +302,12 @@ class GroundStation:
         )
         k = n_ticks + 1
         limit = k + round(LANDING_TIMEOUT_S / dt)
-        while k < limit and any(v.armed for v in self.hub.vehicles.values()):
+        while k < limit and bool(self._armed()):
             if self.web is not None:
                 self.web.between_ticks()
             self._tick(k)
             k += 1
-        self.landed = not any(v.armed for v in self.hub.vehicles.values())
+        self.landed = not bool(self._armed())
 
     def _publish_leader_if_due(self) -> None:
         t = self.mission_time_s()
@@ -295,7 +326,11 @@ class GroundStation:
                 )
             )
         )
-        latest = {v: max(ticks.items())[1] for v, ticks in self.states.items() if ticks}
+        latest = {
+            v: max(ticks.items())[1]
+            for v, ticks in self.states.items()
+            if ticks and v not in self.lost  # a lost vehicle's last position is stale
+        }
         positions = tuple((v, latest[v].agent_pos_enu_m) for v in sorted(latest))
         self.pubs["proximity"].put(payloads.encode(payloads.Proximity(t_s=t, positions=positions)))
 
@@ -338,10 +373,10 @@ class GroundStation:
             m.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, math.nan), "land", targets=self._armed()
         )
         deadline = self.clock() + LANDING_TIMEOUT_S / speed
-        while any(v.armed for v in self.hub.vehicles.values()) and self.clock() < deadline:
+        while bool(self._armed()) and self.clock() < deadline:
             select.select(self._fds(), [], [], 0.02)
             self.poll()
-        self.landed = not any(v.armed for v in self.hub.vehicles.values())
+        self.landed = not bool(self._armed())
 
     def write_results(self, wall_time_s: float) -> dict[str, Any]:
         """metrics.json, trajectory.npz, plots and report.md from the telemetry."""
@@ -351,7 +386,8 @@ class GroundStation:
         until = getattr(self, "recorded_until_ms", None)
         if self.mission_t0 is not None and until is not None:
             self.recorder.resample(round(self.leader_period_s * 1000), until)
-        traj = self.recorder.arrays(self.scenario, until)
+        # a vehicle lost during the mission is left out of the arrays and metrics
+        traj = self.recorder.arrays(self.scenario, until, vids=self.active())
         traj["safety_distance_m"] = np.asarray(0.7)
         metrics: dict[str, Any] = {
             "scenario": self.scenario.name,
@@ -375,6 +411,8 @@ class GroundStation:
             )
             metrics["real_time_factor"] = self.scenario.duration_s / self.realtime_wall_s
         metrics["bad_mavlink_datagrams"] = self.hub.bad_datagrams
+        metrics["lost_vehicles"] = {str(v): t for v, t in sorted(self.lost.items())}
+        metrics["signing_rejections"] = self.hub.signing_rejections()
         if self.out_dir is not None:
             write_outputs(self.out_dir, self.scenario, self.method, traj, metrics)
         return metrics
@@ -406,13 +444,14 @@ class GroundStation:
         )
 
     def _tick(self, k: int) -> None:
-        """Publish tick k and wait until every vehicle has stepped it (its state
-        of tick k + 1 has arrived)."""
-        n = self.scenario.n_vehicles
+        """Publish tick k and wait until every vehicle not lost has stepped it (its
+        state of tick k + 1 has arrived). A lost vehicle leaves the tick."""
+        self.last_tick = k
         t_k = k * self.scenario.vehicle.rates.control_dt_s
         agents = tuple(
             (v, self.states[v][k].agent_pos_enu_m, self.states[v][k].agent_vel_enu_mps)
-            for v in range(1, n + 1)
+            for v in self.active()
+            if k in self.states.get(v, {})
         )
         tick = payloads.ClockTick(tick=k, t_s=t_k, leader=self._leader_payload(t_k), agents=agents)
         self.pubs["tick"].put(payloads.encode(tick))
@@ -423,7 +462,7 @@ class GroundStation:
 
         def stepped() -> bool:
             self._poll_zenoh()
-            return all(k + 1 in self.states.get(v, {}) for v in range(1, n + 1))
+            return all(k + 1 in self.states.get(v, {}) for v in self.active())
 
         deadline = self.clock() + TICK_TIMEOUT_S
         while not stepped():
@@ -431,16 +470,19 @@ class GroundStation:
             if stepped():
                 break
             self.hub.poll()
+            self._check_links()
             if self.clock() > deadline:
                 raise StationError(
                     f"timed out after {TICK_TIMEOUT_S:.0f} s waiting for tick {k} from every vehicle"
                 )
-        for v in range(1, n + 1):  # keep memory flat
-            self.states[v].pop(k - 1, None)
+        for states in self.states.values():  # keep memory flat
+            states.pop(k - 1, None)
 
     def _armed(self) -> list[int]:
         """Vehicles armed now (a vehicle landed from the browser view is not)."""
-        return [v for v, link in sorted(self.hub.vehicles.items()) if link.armed]
+        return [
+            v for v, link in sorted(self.hub.vehicles.items()) if link.armed and v not in self.lost
+        ]
 
     def close(self) -> None:
         self.hub.close()
