@@ -67,12 +67,15 @@ class GroundStation:
     fleet: str
     out_dir: Path | None
     clock: Callable[[], float] = time.monotonic
-    log: Callable[[str], None] = print
+    log: Callable[[str], None] = lambda line: print(line, flush=True)
     states: dict[int, dict[int, payloads.VehicleState]] = field(default_factory=dict)
     lost: dict[int, float] = field(default_factory=dict)
     """Vehicles whose heartbeat stopped, with the mission time it was noticed."""
     last_tick: int = 0
     web: WebHook | None = None
+    signing_key: bytes | None = None
+    """MAVLink 2 signing (protocol.signing): everything sent to the vehicles is
+    signed, and only their messages signed with this key are taken in."""
 
     def __post_init__(self) -> None:
         self.config_text: str | None = None
@@ -84,7 +87,11 @@ class GroundStation:
         self.recorder = TelemetryRecorder(n)
         tlog_dir = self.out_dir / "tlogs" if self.out_dir is not None else None
         self.hub = MavHub(
-            (self.plan.host, self.plan.gcs_port), tlog_dir, self.clock, self._on_mavlink
+            (self.plan.host, self.plan.gcs_port),
+            tlog_dir,
+            self.clock,
+            self._on_mavlink,
+            signing_key=self.signing_key,
         )
         f = self.fleet
         block = zenoh.CongestionControl.BLOCK  # never drop these
@@ -136,6 +143,8 @@ class GroundStation:
         self.hub.poll()
         self._poll_zenoh()
         self._check_links()
+        if self.web is not None:
+            self.web.update(self.clock())
 
     def active(self) -> list[int]:
         """The vehicles of the scenario not marked lost, in id order."""
@@ -164,8 +173,6 @@ class GroundStation:
         if self.mission_t0 is not None:
             return self.mission_time_s()
         return self.last_tick * self.scenario.vehicle.rates.control_dt_s
-        if self.web is not None:
-            self.web.update(self.clock())
 
     def _poll_zenoh(self) -> None:
         for _, _, data in self.mailbox.drain():

@@ -142,6 +142,7 @@ def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str,
             str(out),
             "--port-offset",
             str(free_port_offset(scn.n_vehicles)),
+            "--no-web",  # the view's own cost is measured by bench_web below
         ]
         t0 = time.perf_counter()
         subprocess.run(cmd, check=True, capture_output=True)
@@ -176,8 +177,10 @@ def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str,
             f"CPU {best['cpu_per_vehicle_pct']:.1f} % of a core per vehicle, leader latency "
             f"p50 {best['p50_ms']:.1f} ms / p99 {best['p99_ms']:.1f} ms."
         )
+    web = bench_web(32, 100 if quick else 200, console=con)
     con.print(
-        "Targets (issue 3): lockstep >= 5x real time with 4 vehicles; >= 32 vehicles in real time."
+        "Targets (issue 3): lockstep >= 5x real time with 4 vehicles; >= 32 vehicles in real time; "
+        "the web view updating 32 vehicles at >= 20 Hz without slowing the simulation."
     )
     return {
         "in_process_s": in_process_s,
@@ -185,6 +188,7 @@ def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str,
         "launch_s": launch_s,
         "realtime": rows,
         "largest_realtime": best["vehicles"] if best is not None else 0,
+        "web": web,
     }
 
 
@@ -272,6 +276,7 @@ def bench_realtime_scaling(
                     str(out),
                     "--port-offset",
                     str(free_port_offset(n)),
+                    "--no-web",
                 ],
                 capture_output=True,
                 text=True,

@@ -1,7 +1,8 @@
 """The `swarm-sitl` command: one entry point, one subcommand per job.
 
-Bad input (a broken scenario or mesh) prints one line naming the file and the
-field and exits with status 2; no traceback.
+Bad input (a broken scenario or mesh, a signing key file that cannot be used,
+nonsense link settings) prints one line naming the file and the field and
+exits with status 2; no traceback.
 """
 
 from __future__ import annotations
@@ -17,6 +18,10 @@ from typing import Any
 from vehicle_sim.scenario import ScenarioError, builtin_scenarios
 
 EXIT_BAD_INPUT = 2
+
+
+class InputError(Exception):
+    """Bad input found by a subcommand: one line, exit status 2."""
 
 
 def _duration(text: str) -> float:
@@ -107,11 +112,97 @@ def _triple(text: str) -> tuple[float, float, float]:
     return vals  # type: ignore[return-value]
 
 
+def _probability(text: str) -> float:
+    """argparse type for --link-loss: a probability 0 <= p < 1."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be at least 0 and below 1, got {text}")
+    return value
+
+
+def _milliseconds(text: str) -> float:
+    """argparse type for --link-delay-ms: a finite number of milliseconds >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (value >= 0.0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be a finite number of ms >= 0, got {text}")
+    return value
+
+
+def _signing_key(args: argparse.Namespace) -> bytes | None:
+    """The key of --signing-key (protocol.signing.load_key), None without the flag."""
+    if args.signing_key is None:
+        return None
+    from protocol.signing import SigningKeyError, load_key
+
+    try:
+        return load_key(args.signing_key)
+    except SigningKeyError as exc:
+        raise InputError(str(exc)) from None
+
+
+def _link_impaired(args: argparse.Namespace) -> bool:
+    """--link-loss or --link-delay-ms given (and refused with the lockstep clock)."""
+    impaired = args.link_loss > 0.0 or args.link_delay_ms > 0.0
+    if impaired and args.clock == "lockstep":
+        raise InputError(
+            "--link-loss and --link-delay-ms need --clock realtime: a lockstep vehicle "
+            "waits for every clock tick, and a lost one is not sent again"
+        )
+    return impaired
+
+
+def _add_signing_arg(p: argparse.ArgumentParser, who: str) -> None:
+    p.add_argument(
+        "--signing-key",
+        metavar="FILE",
+        help=f"MAVLink 2 signing: {who} (FILE: 32 raw bytes or 64 hex characters, mode "
+        "600; see `swarm-sitl keygen`)",
+    )
+
+
+def _add_link_args(p: argparse.ArgumentParser, who: str) -> None:
+    p.add_argument(
+        "--link-loss",
+        type=_probability,
+        default=0.0,
+        metavar="P",
+        help=f"drop each message {who} receives (zenoh and both MAVLink links) with "
+        "probability P, 0 <= P < 1 (real time only)",
+    )
+    p.add_argument(
+        "--link-delay-ms",
+        type=_milliseconds,
+        default=0.0,
+        metavar="D",
+        help=f"deliver what {who} receives D ms late (real time only)",
+    )
+    p.add_argument(
+        "--link-seed",
+        type=int,
+        default=0,
+        metavar="S",
+        help="seed of the random drops (the same seed drops the same messages)",
+    )
+
+
 def _cmd_vehicle(args: argparse.Namespace) -> int:
     from protocol.frames import Home
+    from protocol.impair import Impairment
     from protocol.ports import PortPlan
     from vehicle_sim.process import run_vehicle_cli
 
+    key = _signing_key(args)
+    impairment = (
+        Impairment(args.link_loss, args.link_delay_ms / 1000.0, seed=args.link_seed)
+        if _link_impaired(args)
+        else None
+    )
     home = Home(*args.home) if args.home else Home()
     return run_vehicle_cli(
         args.id,
@@ -126,6 +217,8 @@ def _cmd_vehicle(args: argparse.Namespace) -> int:
         args.speed,
         home,
         args.start,
+        signing_key=key,
+        impairment=impairment,
     )
 
 
@@ -136,10 +229,15 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
     from protocol.ports import PortPlan
     from vehicle_sim.scenario import load_scenario
 
+    key = _signing_key(args)
     scn = load_scenario(args.scenario)
     out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-gcs"
     fleet = args.fleet or f"fleet{args.port_offset}"
-    gs = GroundStation(scn, args.method, PortPlan(args.port_offset, host=args.host), fleet, out)
+    gs = GroundStation(
+        scn, args.method, PortPlan(args.port_offset, host=args.host), fleet, out, signing_key=key
+    )
+    if key is not None:
+        print("gcs: MAVLink 2 signing: all sent is signed, unsigned input refused", flush=True)
     web = _start_web(gs, args)
     t0 = time.perf_counter()
     try:
@@ -238,6 +336,11 @@ def _cmd_launch(args: argparse.Namespace) -> int:
     from swarm_sitl.launch import launch
 
     out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-launch"
+    _signing_key(args)  # refused here, before any process starts
+    key_file = Path(args.signing_key).resolve() if args.signing_key else None
+    link: list[str] = []
+    if _link_impaired(args):
+        link = ["--link-loss", repr(args.link_loss), "--link-delay-ms", repr(args.link_delay_ms)]
     return launch(
         args.scenario,
         method=args.method,
@@ -246,7 +349,59 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         out=out,
         port_offset=args.port_offset,
         web_args=_web_argv(args),
+        signing_key_file=key_file,
+        link_args=link,
+        link_seed=args.link_seed,
     )
+
+
+def _cmd_keygen(args: argparse.Namespace) -> int:
+    from protocol.signing import SigningKeyError, key_from_passphrase, write_key
+
+    key = None
+    if args.from_passphrase:
+        passphrase = _read_passphrase()
+        key = key_from_passphrase(passphrase)
+    try:
+        write_key(args.file, key)
+    except SigningKeyError as exc:
+        raise InputError(str(exc)) from None
+    except OSError as exc:
+        raise InputError(f"{args.file}: cannot write the key ({exc.strerror})") from None
+    f = args.file
+    print(f"wrote a MAVLink 2 signing key to {f} (mode 600); give the same file to every process:")
+    print(f"  swarm-sitl launch SCENARIO --signing-key {f}")
+    print(
+        f"  swarm-sitl vehicle --id I --signing-key {f} / swarm-sitl gcs SCENARIO --signing-key {f}"
+    )
+    print(
+        "pymavlink: conn.setup_signing(bytes.fromhex(open(" + repr(str(f)) + ").read()), "
+        "sign_outgoing=True)"
+    )
+    if args.from_passphrase:
+        print("MAVProxy: module load signing, then: signing key <the passphrase>")
+    else:
+        print(
+            "MAVProxy takes a passphrase (its key is sha256(passphrase)): for MAVProxy, "
+            "make the file with `swarm-sitl keygen FILE --from-passphrase`"
+        )
+    return 0
+
+
+def _read_passphrase() -> str:
+    """One line from stdin (a hidden prompt on a terminal): ASCII, no spaces, as
+    MAVProxy's `signing key PASSPHRASE` takes it."""
+    if sys.stdin.isatty():
+        import getpass
+
+        text = getpass.getpass("passphrase: ")
+    else:
+        text = sys.stdin.readline().rstrip("\r\n")
+    if not text or not text.isascii() or not text.isprintable() or any(c.isspace() for c in text):
+        raise InputError(
+            "the passphrase must be one word of printable ASCII (as MAVProxy takes it)"
+        )
+    return text
 
 
 def _web_argv(args: argparse.Namespace) -> list[str]:
@@ -361,6 +516,8 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--fleet", help="zenoh fleet name; without it the vehicle flies alone")
     v.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime")
     v.add_argument("--speed", type=_duration, default=1.0, help="real-time factor (realtime clock)")
+    _add_signing_arg(v, "sign both links and accept only signed, fresh messages")
+    _add_link_args(v, "the vehicle")
     v.set_defaults(func=_cmd_vehicle)
 
     g = sub.add_parser("gcs", help="the ground station for a multi-process run")
@@ -384,6 +541,7 @@ def build_parser() -> argparse.ArgumentParser:
         "deterministic, as fast as the processes go",
     )
     g.add_argument("--speed", type=_duration, default=1.0)
+    _add_signing_arg(g, "sign every command and accept only signed vehicle messages")
     _add_web_args(g)
     g.set_defaults(func=_cmd_gcs)
 
@@ -400,8 +558,20 @@ def build_parser() -> argparse.ArgumentParser:
     la.add_argument("--speed", type=_duration, default=1.0)
     la.add_argument("--out", help="output folder (default runs/SCENARIO-launch)")
     la.add_argument("--port-offset", type=int, default=0)
+    _add_signing_arg(la, "the ground station and every vehicle sign and require signatures")
+    _add_link_args(la, "every vehicle (seed S + vehicle id)")
     _add_web_args(la)
     la.set_defaults(func=_cmd_launch)
+
+    kg = sub.add_parser("keygen", help="write a new MAVLink 2 signing key file (mode 600)")
+    kg.add_argument("file", type=Path, help="the key file to create (never overwritten)")
+    kg.add_argument(
+        "--from-passphrase",
+        action="store_true",
+        help="the key is sha256(passphrase), as MAVProxy's `signing key PASSPHRASE`; the "
+        "passphrase is read from stdin (a hidden prompt on a terminal)",
+    )
+    kg.set_defaults(func=_cmd_keygen)
 
     rp = sub.add_parser("replay", help="a recorded run in the browser view (time slider)")
     rp.add_argument("run_dir", help="folder of a run: its trajectory.npz (run, gcs or launch)")
@@ -424,7 +594,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
-    except ScenarioError as exc:
+    except (ScenarioError, InputError) as exc:
         print(f"swarm-sitl: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

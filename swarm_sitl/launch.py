@@ -4,7 +4,9 @@ Each vehicle is `swarm-sitl vehicle --id I ...` in its own process group; the
 ground station is `swarm-sitl gcs ...`. The launcher waits for the ground
 station to finish the mission and on Ctrl-C or SIGTERM stops every child
 within 5 s (SIGTERM to each group, then SIGKILL), leaving no process behind.
-Exit status: the ground station's, 130 after Ctrl-C, 0 after SIGTERM.
+Exit status: the ground station's, 130 after Ctrl-C, 0 after SIGTERM. A
+vehicle process that dies mid-mission is reported and the mission goes on
+(the ground station marks it lost); if every vehicle is gone, it stops (1).
 
 The ground station serves the browser view (gcs/web.py) on 127.0.0.1:8080
 unless `--no-web`; with `--keep-open` it keeps the vehicles, links and view
@@ -35,9 +37,14 @@ def launch(
     port_offset: int,
     fleet: str | None = None,
     web_args: list[str] | None = None,
+    signing_key_file: Path | None = None,
+    link_args: list[str] | None = None,
+    link_seed: int = 0,
 ) -> int:
     """web_args: the ground station's web flags (--web-host, --web-port, --no-web,
-    --keep-open), passed on as they are."""
+    --keep-open), passed on as they are. signing_key_file: --signing-key for
+    the ground station and every vehicle. link_args: the vehicles' impairment
+    flags (--link-loss, --link-delay-ms), with --link-seed link_seed + id."""
     scn = load_scenario(scenario)
     plan = PortPlan(port_offset)
     plan.check(scn.n_vehicles)
@@ -53,6 +60,8 @@ def launch(
         "--speed",
         str(speed),
     ]
+    if signing_key_file is not None:
+        common += ["--signing-key", str(signing_key_file)]
     with Supervisor() as sup, install_signal_handlers(sup):
         try:
             gcs = sup.start(
@@ -83,17 +92,28 @@ def launch(
                             # "=" form: a negative coordinate is not an option
                             "--start=" + ",".join(repr(c) for c in pos),
                             *common,
+                            *([*link_args, "--link-seed", str(link_seed + i)] if link_args else []),
                         ],
                         log_path=out / "logs" / f"vehicle-{i}.log",
                     )
                 )
+            vehicles_left = scn.n_vehicles
             while gcs.running:
                 for name, code in sup.wait_any(0.5):
-                    if name != "gcs" and code != 0:
-                        print(
-                            f"launch: {name} exited with status {code}; stopping", file=sys.stderr
-                        )
+                    if name == "gcs":
+                        continue
+                    vehicles_left -= 1
+                    if vehicles_left == 0:
+                        print("launch: every vehicle has exited; stopping", file=sys.stderr)
                         return 1
+                    # a vehicle that dies is a fault the ground station handles
+                    # (it marks it lost and flies on with the others)
+                    print(
+                        f"launch: {name} exited with status {code}; the ground station "
+                        f"carries on with {vehicles_left} vehicles",
+                        file=sys.stderr,
+                        flush=True,
+                    )
             return gcs.returncode or 0
         except StopRequested as stop:
             print("launch: stopping all processes", file=sys.stderr)

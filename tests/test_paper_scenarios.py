@@ -196,3 +196,16 @@ def test_a_scenario_without_obstacles_runs_and_records(tmp_path):
     traj = simulate(scn, "proposed").as_arrays(scn)
     assert traj["pos_enu_m"].shape == (151, 6, 3)
     assert traj["obstacle_pos_enu_m"].shape == (151, 0, 3)
+
+
+def test_the_readme_results_table_is_a_fresh_run(runs):
+    """README.md's results table is `swarm-sitl compare`'s comparison.md rows,
+    verbatim (regenerate: run `swarm-sitl compare paper-static` and
+    `swarm-sitl compare paper-dynamic` and paste the rows)."""
+    readme = (ROOT / "README.md").read_text()
+    for scenario in SCENARIOS:
+        table = (runs[scenario] / "comparison.md").read_text()
+        rows = [line for line in table.splitlines() if line.startswith(f"| {scenario} ")]
+        assert len(rows) == len(METHODS)
+        for row in rows:
+            assert row in readme, f"README.md lacks the fresh row:\n{row}"

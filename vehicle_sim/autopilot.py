@@ -86,6 +86,15 @@ class AutopilotParams:
     disarm_preflight_s: float = 10.0
     """COM_DISARM_PRFLT: disarm if armed on the ground this long without taking off."""
     takeoff_done_tolerance_m: float = 0.1
+    leader_loss_timeout_s: float = 2.0
+    """COM_LDR_LOSS_T: formation flight without a fresh leader state this long
+    (the ground station is gone) falls back to Hold (vehicle_sim.failsafe)."""
+    leader_land_timeout_s: float = 10.0
+    """COM_LDR_LAND_T: still no leader this long after that Hold: Land."""
+    neighbour_timeout_s: float = 1.0
+    """FORM_NBR_TO: a neighbour whose state is older than this (mission time)
+    leaves the consensus term; with no neighbour and no leader link left, the
+    vehicle follows the leader state itself (vehicle_sim.failsafe)."""
 
 
 class OffboardSetpoint(NamedTuple):

@@ -21,13 +21,17 @@ import numpy as np
 import zenoh
 
 from protocol import keys, payloads
+from protocol.impair import Impairment
 from protocol.session import Mailbox
 from vehicle_sim.obstacles import Obstacle, ObstacleMotion
 from vehicle_sim.scenario import Scenario, ScenarioError, load_scenario_text
 
 
 class FleetLink:
-    def __init__(self, session: zenoh.Session, fleet: str, vid: int) -> None:
+    def __init__(
+        self, session: zenoh.Session, fleet: str, vid: int, impairment: Impairment | None = None
+    ) -> None:
+        """`impairment`: drop and delay what arrives (protocol.impair; None: clean)."""
         self.session, self.fleet, self.vid = session, fleet, vid
         self.rejected: dict[str, int] = defaultdict(int)
         self.scenario: Scenario | None = None
@@ -43,7 +47,7 @@ class FleetLink:
         self.neighbour_states: dict[int, dict[int, payloads.VehicleState]] = defaultdict(dict)
         self.latest_neighbour: dict[int, payloads.VehicleState] = {}
         self.ticks: list[payloads.ClockTick] = []
-        self.mailbox = Mailbox(session)
+        self.mailbox = Mailbox(session, impairment)
         for tag, key in (
             ("config", keys.scenario_config(fleet)),
             ("mesh", keys.obstacle_mesh_any(fleet)),

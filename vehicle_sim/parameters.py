@@ -89,6 +89,33 @@ SPECS: tuple[ParamSpec, ...] = (
         "disarm if not taking off",
     ),
     ParamSpec(
+        "COM_LDR_LOSS_T",
+        "autopilot",
+        "leader_loss_timeout_s",
+        "s",
+        0.2,
+        30.0,
+        "leader (ground station) loss to Hold",
+    ),
+    ParamSpec(
+        "COM_LDR_LAND_T",
+        "autopilot",
+        "leader_land_timeout_s",
+        "s",
+        0.5,
+        300.0,
+        "leader loss Hold to Land",
+    ),
+    ParamSpec(
+        "FORM_NBR_TO",
+        "autopilot",
+        "neighbour_timeout_s",
+        "s",
+        0.1,
+        10.0,
+        "neighbour state timeout",
+    ),
+    ParamSpec(
         "BAT1_CAPACITY", "battery", "capacity_mah", "mAh", 10.0, 100000.0, "battery capacity"
     ),
     ParamSpec(

@@ -22,8 +22,8 @@ The MAVLink surface, by role: vehicle_sim.mav_commands decides every command
 sender and applies interval changes per link), vehicle_sim.telemetry builds
 every message, vehicle_sim.events words the STATUSTEXTs (found by comparing
 the autopilot state before and after a command or a tick, sent on both
-links), vehicle_sim.battery drains with the rotors' thrust each tick, and the
-parameter protocol below serves vehicle_sim.parameters. Messages addressed to
+links), vehicle_sim.battery drains with the rotors' thrust each tick, and
+vehicle_sim.param_server answers the parameter protocol. Messages addressed to
 another system or component are dropped and counted.
 """
 
@@ -35,28 +35,26 @@ import select
 import signal
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from protocol import frames, payloads
+from protocol.impair import Impairment
 from protocol.mavlink import (
     AUTOPILOT_COMPID,
     mavlink2,
-    param_decode,
-    param_id_str,
-    param_value_bytes,
-    param_value_message,
 )
 from protocol.ports import PortPlan
 from protocol.session import client_config, open_session
 from vehicle_sim import autopilot as ap_mod
-from vehicle_sim import battery, events, mav_commands, parameters, telemetry
-from vehicle_sim.autopilot import AutopilotParams
+from vehicle_sim import battery, events, failsafe, mav_commands, parameters, telemetry
+from vehicle_sim.autopilot import AutopilotParams, Mode
 from vehicle_sim.dynamics import landed_state
 from vehicle_sim.fleet_link import FleetLink
-from vehicle_sim.formation import AgentState, FormationGains, LeaderState
+from vehicle_sim.formation import AgentState, LeaderState
 from vehicle_sim.mav_link import UdpMavLink
 from vehicle_sim.onboard import FormationInputs, OnboardConfig, OnboardState, vehicle_tick
+from vehicle_sim.param_server import ParamServer
 from vehicle_sim.params import AirframeParams, VehicleParams
 from vehicle_sim.swarm import onboard_config
 from vehicle_sim.vehicle import initial_vehicle_state
@@ -65,6 +63,9 @@ m = mavlink2
 
 BATTERY_CHECK_TICKS = 100
 """How often (ticks) the battery's charge level is compared for a warning."""
+SIGNING_REPORT_PERIOD_S = 5.0
+"""Rejected (unsigned, wrongly signed, replayed) MAVLink is reported in a
+STATUSTEXT when the counts grew, at most this often [s of vehicle time]."""
 ROUTER_WAIT_S = 60.0  # a vehicle may start before the ground station's router  # lockstep: longest wait for a neighbour's state of this tick
 
 
@@ -81,6 +82,19 @@ class VehicleProcess:
     clock: Callable[[], float] = time.monotonic
     should_stop: Callable[[], bool] = lambda: False
     """Checked while waiting for the router, so a stop request is never stuck."""
+    signing_key: bytes | None = None
+    """MAVLink 2 signing (protocol.signing): both links sign what they send
+    (link ids 0 and 1) and take in only fresh messages signed with this key."""
+    impairment: Impairment | None = None
+    """Loss and delay of what this vehicle receives (protocol.impair), applied
+    independently to the zenoh mailbox and each MAVLink link (random streams
+    3 seed, 3 seed + 1, 3 seed + 2: vehicles seeded S + id share none); None:
+    clean links."""
+    # real-time failsafes (vehicle_sim.failsafe): vehicle times [s]
+    leader_watch: failsafe.LeaderWatch = field(default_factory=failsafe.LeaderWatch, init=False)
+    last_leader_arrival_s: float = field(default=-math.inf, init=False)
+    formation_since_s: float = field(default=-math.inf, init=False)
+    last_leader_mission_t_s: float = field(default=-math.inf, init=False)
 
     def __post_init__(self) -> None:
         body = landed_state(self.start_enu_m)
@@ -90,20 +104,31 @@ class VehicleProcess:
         self.battery = battery.initial_battery(battery.BatteryParams())  # full; cells as default
         self.battery_level = "ok"
         self.tick = 0
+        self.impairments = [
+            self._impairment(0) if self.fleet is not None else None,
+            self._impairment(1),
+            self._impairment(2),
+        ]
+        """zenoh, API link, ground-station link (None where clean or absent)."""
         self.links = [
             UdpMavLink(
-                self.plan.vehicle_api_local(self.vid),
-                self.plan.vehicle_api_remote(self.vid),
+                local,
+                remote,
                 self.vid,
                 AUTOPILOT_COMPID,
-            ),
-            UdpMavLink(
-                self.plan.vehicle_gcs_local(self.vid),
-                self.plan.vehicle_gcs_remote(self.vid),
-                self.vid,
-                AUTOPILOT_COMPID,
-            ),
+                signing_key=self.signing_key,
+                link_id=index,
+                impairment=self.impairments[1 + index],
+            )
+            for index, (local, remote) in enumerate(
+                (
+                    (self.plan.vehicle_api_local(self.vid), self.plan.vehicle_api_remote(self.vid)),
+                    (self.plan.vehicle_gcs_local(self.vid), self.plan.vehicle_gcs_remote(self.vid)),
+                )
+            )
         ]
+        self._rejections_reported = 0
+        self._rejections_report_t_s = -math.inf
         self.defaults_s = (telemetry.DEFAULT_INTERVALS_S, telemetry.GCS_LINK_INTERVALS_S)
         """Per link (API, ground station): default message intervals."""
         self.every = [{n: self._ticks(s) for n, s in d.items()} for d in self.defaults_s]
@@ -115,11 +140,7 @@ class VehicleProcess:
         """Per link: the last command of each sender, for retries (confirmation > 0)."""
         self.dropped_setpoints = 0
         self._warned_frames: set[int] = set()
-        self.param_sets: dict[str, float] = {}
-        self.param_version = 0
-        self._tunables_key: int | None = None
-        self._tunables_scn: object = None
-        self._tunables: parameters.Tunables | None = None
+        self.param_server = ParamServer(self.params, self.ap_params)
         self._config_key: tuple[object, ...] | None = None
         self._config_cache: OnboardConfig | None = None
         self.mission_offset_s: float | None = None
@@ -134,7 +155,39 @@ class VehicleProcess:
                 retry_for_s=ROUTER_WAIT_S,
                 should_stop=self.should_stop,
             )
-            self.fleet_link = FleetLink(self.session, self.fleet, self.vid)
+            self.fleet_link = FleetLink(self.session, self.fleet, self.vid, self.impairments[0])
+
+    def _impairment(self, stream: int) -> Impairment | None:
+        """Stream 0 (zenoh), 1 (API link), 2 (ground-station link): its own
+        random stream and counters."""
+        imp = self.impairment
+        if imp is None or not imp.active:
+            return None
+        return replace(imp, seed=3 * imp.seed + stream, dropped=0, passed=0)
+
+    def signing_rejections(self) -> dict[str, int]:
+        """MAVLink refused for signing on both links, by kind (empty without a key)."""
+        total: dict[str, int] = {}
+        for link in self.links:
+            for kind, n in link.signing_rejections().items():
+                total[kind] = total.get(kind, 0) + n
+        return total
+
+    def _report_rejections(self) -> None:
+        """A WARNING STATUSTEXT with the totals when more MAVLink was refused
+        since the last report, at most every SIGNING_REPORT_PERIOD_S."""
+        counts = self.signing_rejections()
+        total = sum(counts.values())
+        if total <= self._rejections_reported:
+            return
+        if self.t_s - self._rejections_report_t_s < SIGNING_REPORT_PERIOD_S:
+            return
+        self._rejections_reported, self._rejections_report_t_s = total, self.t_s
+        text = (
+            f"Rejected {counts['unsigned']} unsigned, {counts['bad_signature']} bad sig, "
+            f"{counts['replay']} replayed"
+        )
+        self.announce(events.Event(events.Severity.WARNING, text[: events.STATUSTEXT_MAX]))
 
     def _ticks(self, interval_s: float) -> int:
         """Period in ticks; 0 (not streamed) for an interval of 0 or less."""
@@ -225,61 +278,15 @@ class VehicleProcess:
         for link in self.links:
             link.send(msg)
 
-    # --- parameters (devguide parameter protocol) ---------------------------
+    # --- parameters (devguide parameter protocol: vehicle_sim.param_server) ----
     def tunables(self) -> parameters.Tunables:
         """Scenario (or default) values with this vehicle's parameter sets on top."""
         fl = self.fleet_link
-        scn = fl.scenario if fl is not None else None
-        # a change counter: bumped by a parameter set or a new scenario object
-        if scn is not self._tunables_scn:
-            self._tunables_scn = scn
-            self.param_version += 1
-        key = self.param_version
-        if self._tunables_key != key:
-            base = parameters.Tunables(
-                scn.vehicle if scn is not None else self.params,
-                self.ap_params,
-                scn.formation if scn is not None else FormationGains(),
-            )
-            for name, value in self.param_sets.items():
-                base = parameters.set_value(base, name, value)
-            self._tunables, self._tunables_key = base, key
-        assert self._tunables is not None
-        return self._tunables
-
-    def _param_value(self, index: int) -> Any:
-        spec = parameters.SPECS[index]
-        value = parameters.get(self.tunables(), spec.name)
-        return param_value_message(
-            spec.name, value, m.MAV_PARAM_TYPE_REAL32, len(parameters.SPECS), index
-        )
+        return self.param_server.tunables(fl.scenario if fl is not None else None)
 
     def _param(self, link: UdpMavLink, msg: Any, kind: str) -> None:
-        names = [s.name for s in parameters.SPECS]
-        if kind == "PARAM_REQUEST_LIST":
-            for i in range(len(names)):
-                link.send(self._param_value(i))
-            return
-        name = param_id_str(msg.param_id) if kind == "PARAM_SET" or msg.param_index < 0 else None
-        if kind == "PARAM_REQUEST_READ":
-            index = (
-                msg.param_index if name is None else (names.index(name) if name in names else -1)
-            )
-            if 0 <= index < len(names):
-                link.send(self._param_value(index))
-            return
-        if name not in names:
-            return  # unknown: no PARAM_VALUE, the sender times out (devguide)
-        try:
-            value = float(param_decode(param_value_bytes(msg), m.MAV_PARAM_TYPE_REAL32))
-            trial = parameters.set_value(self.tunables(), name, value)
-        except (ValueError, parameters.ParamError):
-            trial = None
-        if trial is not None:
-            self.param_sets[name] = value
-            self.param_version += 1
-        # echo the value now in force: the new one, or the current one on a refusal
-        link.send(self._param_value(names.index(name)))
+        fl = self.fleet_link
+        self.param_server.handle(msg, kind, fl.scenario if fl is not None else None, link.send)
 
     def _setpoint(self, msg: Any) -> None:
         sp, why = mav_commands.decode_setpoint(msg, self.t_s)
@@ -311,20 +318,25 @@ class VehicleProcess:
             if j + 1 in neighbour_agents
         ]
         others = [positions[v] for v in sorted(positions) if v != self.vid]
-        return FormationInputs(
-            offsets[i], leader, scn.topology.leader_weights[i], neighbours, others
+        # cut off from the leader by lost neighbours: follow the leader state itself
+        a_i0 = failsafe.leader_weight(
+            scn.topology.leader_weights[i], len(neighbours), leader is not None
         )
+        return FormationInputs(offsets[i], leader, a_i0, neighbours, others)
 
     def _config(self) -> OnboardConfig:
         """The core's configuration, rebuilt only when the scenario, the method or
         a parameter changed (it is read every tick)."""
         fl = self.fleet_link
-        tun = self.tunables()  # refreshes self._tunables_key
-        key: tuple[object, ...] = (self._tunables_key, fl.method if fl is not None else None)
+        tun = self.tunables()  # refreshes the parameter version
+        key: tuple[object, ...] = (
+            self.param_server.version,
+            fl.method if fl is not None else None,
+        )
         if self._config_key != key:
             if fl is not None and fl.scenario is not None:
                 cfg = onboard_config(fl.scenario, fl.method)
-                if self.param_sets:
+                if self.param_server.sets:
                     cfg = OnboardConfig(tun.vehicle, tun.formation, cfg.method, cfg.disturbance)
             else:
                 cfg = OnboardConfig(tun.vehicle, tun.formation, "proposed")
@@ -367,6 +379,8 @@ class VehicleProcess:
         )
         self.tick += 1
         if self.tick % BATTERY_CHECK_TICKS == 0:
+            if self.signing_key is not None:
+                self._report_rejections()
             level = battery.charge_level(self.battery, bp)
             warning = events.battery_event(self.battery_level, level)
             self.battery_level = level
@@ -481,6 +495,7 @@ class VehicleProcess:
                 if self.fleet_link is not None:
                     self.fleet_link.poll()
                     inputs = self._realtime_inputs(self.fleet_link)
+                    self._leader_failsafe()
                 self.send_telemetry()
                 self.step(inputs)
                 if self.tick % 2 == 0:
@@ -498,10 +513,35 @@ class VehicleProcess:
                 # cores costs about one wake-up per tick and vehicle
                 time.sleep(min(wait, 0.05))
 
+    def _leader_failsafe(self) -> None:
+        """Hold, then land, when the leader stops (vehicle_sim.failsafe)."""
+        if self.ap.mode == Mode.FORMATION and self.formation_since_s == -math.inf:
+            self.formation_since_s = self.t_s
+        elif self.ap.mode != Mode.FORMATION:
+            self.formation_since_s = -math.inf
+        age_s = self.t_s - max(self.last_leader_arrival_s, self.formation_since_s)
+        before = self.ap
+        self.ap, self.leader_watch, note = failsafe.leader_failsafe(
+            self.ap,
+            self.state.vehicle.body,
+            self.leader_watch,
+            age_s,
+            self.t_s,
+            self.tunables().autopilot,
+        )
+        if note is not None:
+            self.announce(events.Event(events.Severity.CRITICAL, note))
+            if self.ap.mode != before.mode:
+                self.formation_since_s = -math.inf
+
     def _realtime_inputs(self, fl: FleetLink) -> FormationInputs | None:
         """The latest leader, neighbour and proximity data, brought to the
         estimated mission time (each message is a linear motion sample)."""
         for arrived_mono_s, ls in fl.leader_arrivals:
+            self.last_leader_arrival_s = self.t_s
+            if ls.t_s < self.last_leader_mission_t_s - 1.0:
+                self.mission_offset_s = None  # a new mission clock (a restarted station)
+            self.last_leader_mission_t_s = ls.t_s
             # mission time - own time, at least as large as any single arrival shows
             cand = ls.t_s - self.t_s
             if self.mission_offset_s is None or cand > self.mission_offset_s:
@@ -524,8 +564,11 @@ class VehicleProcess:
         )
         positions = dict(fl.proximity.positions) if fl.proximity is not None else {}
         agents = {}
+        timeout_s = self.tunables().autopilot.neighbour_timeout_s
         for j, st in fl.latest_neighbour.items():
             dj = t - st.t_s
+            if dj > timeout_s:
+                continue  # a lost neighbour leaves the consensus term
             pos = tuple(
                 p + v * dj for p, v in zip(st.agent_pos_enu_m, st.agent_vel_enu_mps, strict=True)
             )
@@ -567,6 +610,8 @@ def run_vehicle_cli(
     speed: float,
     home: frames.Home,
     start_enu_m: tuple[float, float, float],
+    signing_key: bytes | None = None,
+    impairment: Impairment | None = None,
 ) -> int:
     stop = {"flag": False}
 
@@ -577,7 +622,14 @@ def run_vehicle_cli(
     signal.signal(signal.SIGINT, on_signal)
     try:
         proc = VehicleProcess(
-            vid, plan, home, start_enu_m, fleet=fleet, should_stop=lambda: stop["flag"]
+            vid,
+            plan,
+            home,
+            start_enu_m,
+            fleet=fleet,
+            should_stop=lambda: stop["flag"],
+            signing_key=signing_key,
+            impairment=impairment,
         )
     except Exception as exc:  # zenoh refused, or stopped while waiting for the router
         if stop["flag"]:
@@ -591,6 +643,14 @@ def run_vehicle_cli(
         + (f", zenoh {plan.zenoh_endpoint} fleet {fleet!r} ({clock_mode})" if fleet else ""),
         flush=True,
     )
+    if signing_key is not None:
+        print(f"vehicle {vid}: MAVLink 2 signing required on both links", flush=True)
+    if impairment is not None and impairment.active:
+        print(
+            f"vehicle {vid}: impaired reception (zenoh and both links): loss {impairment.loss:.0%}, "
+            f"delay {impairment.delay_s * 1000.0:g} ms, seed {impairment.seed}",
+            flush=True,
+        )
     try:
         if clock_mode == "lockstep":
             proc.run_lockstep(lambda: stop["flag"])
@@ -601,7 +661,21 @@ def run_vehicle_cli(
         rejected = dict(proc.fleet_link.rejected) if proc.fleet_link else {}
         print(
             f"vehicle {vid}: stopped at t = {proc.t_s:.2f} s; rejected payloads {rejected}; ignored MAVLink for "
-            f"other systems {proc.ignored_other_target}",
+            f"other systems {proc.ignored_other_target}"
+            + (f"; signing rejections {proc.signing_rejections()}" if signing_key else "")
+            + _impairment_summary(proc.impairments),
             flush=True,
         )
     return 0
+
+
+def _impairment_summary(impairments: list[Impairment | None]) -> str:
+    """The stop line's tail: messages dropped of those received, per input."""
+    if all(imp is None for imp in impairments):
+        return ""
+    parts = [
+        f"{name} {imp.dropped}/{imp.dropped + imp.passed}"
+        for name, imp in zip(("zenoh", "api", "gcs"), impairments, strict=True)
+        if imp is not None
+    ]
+    return "; impairment dropped " + ", ".join(parts)
