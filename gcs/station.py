@@ -17,6 +17,7 @@ deterministic and as fast as the processes can go.
 from __future__ import annotations
 
 import contextlib
+import gc
 import math
 import select
 import time
@@ -41,6 +42,13 @@ m = mavlink2
 MISSION_MODE = (4, 4)  # PX4 AUTO.MISSION: formation flight
 LANDING_TIMEOUT_S = 30.0
 TICK_TIMEOUT_S = 30.0  # lockstep: longest wait for every vehicle to step one tick
+
+
+def freeze_startup_heap() -> None:
+    """Move the start-up heap out of the garbage collector's reach (gc.freeze):
+    a full collection of it takes tens of ms, a stall in the mission loop."""
+    gc.collect()
+    gc.freeze()
 
 
 class StationError(RuntimeError):
@@ -283,6 +291,7 @@ class GroundStation:
                 self._pause(0.2)
 
     def run_lockstep(self, progress: Callable[[float], None] | None = None) -> None:
+        freeze_startup_heap()
         scn = self.scenario
         n = scn.n_vehicles
         dt = scn.vehicle.rates.control_dt_s
@@ -349,6 +358,7 @@ class GroundStation:
         scn = self.scenario
         n = scn.n_vehicles
         self.speed = speed
+        freeze_startup_heap()
 
         def start_clock() -> None:
             self.mission_t0 = self.clock()

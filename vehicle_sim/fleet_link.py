@@ -47,6 +47,8 @@ class FleetLink:
         self.neighbour_states: dict[int, dict[int, payloads.VehicleState]] = defaultdict(dict)
         self.latest_neighbour: dict[int, payloads.VehicleState] = {}
         self.ticks: list[payloads.ClockTick] = []
+        self._last_config: bytes | None = None
+        """The last accepted scenario config, as received."""
         self.mailbox = Mailbox(session, impairment)
         for tag, key in (
             ("config", keys.scenario_config(fleet)),
@@ -77,6 +79,12 @@ class FleetLink:
                 self.rejected[tag] += 1
 
     def _take(self, tag: str, arrived_mono_s: float, data: bytes) -> None:
+        # the ground station republishes the world while it waits for the fleet:
+        # the same scenario, mesh or poses again change nothing, and re-parsing
+        # the scenario or rebuilding a mesh's BVH in every vehicle at once would
+        # stall the whole fleet's clocks
+        if tag == "config" and data == self._last_config:
+            return
         if tag == "tick":
             self.ticks.append(payloads.decode(data, payloads.ClockTick))
         elif tag == "leader":
@@ -109,14 +117,18 @@ class FleetLink:
                 return
             self.scenario, self.method = scn, cfg.method
             self.obstacle_names = cfg.obstacle_names
+            self._last_config = data
             self._subscribe_neighbours(scn)
         elif tag == "mesh":
             mesh = payloads.decode(data, payloads.ObstacleMesh)
-            self.meshes[mesh.name] = mesh
-            self._obstacles = None
+            if self.meshes.get(mesh.name) != mesh:
+                self.meshes[mesh.name] = mesh
+                self._obstacles = None
         elif tag == "poses":
-            self.poses = payloads.decode(data, payloads.ObstaclePoses)
-            self._obstacles = None
+            poses = payloads.decode(data, payloads.ObstaclePoses)
+            if poses != self.poses:
+                self.poses = poses
+                self._obstacles = None
 
     def _subscribe_neighbours(self, scn: Scenario) -> None:
         wanted = {j + 1 for j, _ in scn.topology.in_neighbours(self.vid - 1)}

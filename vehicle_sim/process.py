@@ -30,6 +30,7 @@ another system or component are dropped and counted.
 from __future__ import annotations
 
 import collections
+import gc
 import math
 import select
 import signal
@@ -146,6 +147,8 @@ class VehicleProcess:
         self.mission_offset_s: float | None = None
         self.leader_latency_ms: collections.deque[float] = collections.deque(maxlen=20000)
         self.max_lag_s = 0.0
+        self.max_lag_at_s = 0.0
+        """Vehicle time of the worst clock lag (real time), for the stop line."""
         self.flags_since_sample = 0
         self.session: Any = None
         self.fleet_link: FleetLink | None = None
@@ -445,6 +448,8 @@ class VehicleProcess:
         return [link.fileno() for link in self.links] + (fl.fds() if fl is not None else [])
 
     def run_lockstep(self, should_stop: Callable[[], bool]) -> None:
+        gc.collect()
+        gc.freeze()  # as in run_realtime
         fl = self.fleet_link
         assert fl is not None, "lockstep needs a fleet link"
         self.publish_state()
@@ -483,13 +488,20 @@ class VehicleProcess:
         self, speed: float, should_stop: Callable[[], bool], duration_s: float = math.inf
     ) -> None:
         dt = self.params.rates.control_dt_s
+        # the start-up heap (numpy, scipy, trimesh, zenoh: about half a million
+        # objects) moves out of the collector's reach: a full collection of it
+        # took tens of ms, in every vehicle at about the same moment
+        gc.collect()
+        gc.freeze()
         t0 = self.clock()
         while self.t_s < duration_s and not should_stop():
             target = (self.clock() - t0) * speed
             n = 0
             while self.t_s + dt <= target + 1e-9 and n < 50:  # catch up, bounded per wake-up
-                if self.ap.armed:  # the mission's lag, not the start-up's
-                    self.max_lag_s = max(self.max_lag_s, target - self.t_s - dt)
+                if self._in_mission():  # the mission's lag, not start-up's or landing's
+                    lag_s = target - self.t_s - dt
+                    if lag_s > self.max_lag_s:
+                        self.max_lag_s, self.max_lag_at_s = lag_s, self.t_s
                 self.handle_mavlink()
                 inputs = None
                 if self.fleet_link is not None:
@@ -512,6 +524,17 @@ class VehicleProcess:
                 # zenoh data is stamped and extrapolated), and a large fleet on few
                 # cores costs about one wake-up per tick and vehicle
                 time.sleep(min(wait, 0.05))
+
+    def _in_mission(self) -> bool:
+        """Armed, with a mission clock, and within the scenario's duration."""
+        fl = self.fleet_link
+        scn = fl.scenario if fl is not None else None
+        return (
+            self.ap.armed
+            and scn is not None
+            and self.mission_offset_s is not None
+            and 0.0 <= self.world_t_s <= scn.duration_s
+        )
 
     def _leader_failsafe(self) -> None:
         """Hold, then land, when the leader stops (vehicle_sim.failsafe)."""
@@ -660,7 +683,9 @@ def run_vehicle_cli(
         proc.close()
         rejected = dict(proc.fleet_link.rejected) if proc.fleet_link else {}
         print(
-            f"vehicle {vid}: stopped at t = {proc.t_s:.2f} s; rejected payloads {rejected}; ignored MAVLink for "
+            f"vehicle {vid}: stopped at t = {proc.t_s:.2f} s (worst clock lag "
+            f"{proc.max_lag_s * 1000.0:.0f} ms at t = {proc.max_lag_at_s:.2f} s); "
+            f"rejected payloads {rejected}; ignored MAVLink for "
             f"other systems {proc.ignored_other_target}"
             + (f"; signing rejections {proc.signing_rejections()}" if signing_key else "")
             + _impairment_summary(proc.impairments),
