@@ -313,9 +313,7 @@ class GroundStation:
         )
         self.recorded_until_ms = end_ms
         # land everyone (not recorded): keep ticking until all have disarmed
-        self.command_all(
-            m.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, math.nan), "land", targets=self._armed()
-        )
+        self._land_all()
         k = n_ticks + 1
         limit = k + round(LANDING_TIMEOUT_S / dt)
         while k < limit and bool(self._armed()):
@@ -386,9 +384,7 @@ class GroundStation:
                 next_progress += 1.0
         self.recorded_until_ms = round(scn.duration_s * 1000.0)
         self.realtime_wall_s = time.monotonic() - self.wall_t0
-        self.command_all(
-            m.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, math.nan), "land", targets=self._armed()
-        )
+        self._land_all()
         deadline = self.clock() + LANDING_TIMEOUT_S / speed
         while bool(self._armed()) and self.clock() < deadline:
             select.select(self._fds(), [], [], 0.02)
@@ -429,6 +425,7 @@ class GroundStation:
             metrics["real_time_factor"] = self.scenario.duration_s / self.realtime_wall_s
         metrics["bad_mavlink_datagrams"] = self.hub.bad_datagrams
         metrics["lost_vehicles"] = {str(v): t for v, t in sorted(self.lost.items())}
+        metrics["landed"] = getattr(self, "landed", None)
         metrics["signing_rejections"] = self.hub.signing_rejections()
         if self.out_dir is not None:
             write_outputs(self.out_dir, self.scenario, self.method, traj, metrics)
@@ -494,6 +491,17 @@ class GroundStation:
                 )
         for states in self.states.values():  # keep memory flat
             states.pop(k - 1, None)
+
+    def _land_all(self) -> None:
+        """The mission is over (and recorded): land every armed vehicle. A vehicle
+        that does not accept is reported, not fatal: the results still get written
+        (`landed` in the results says whether everyone came down)."""
+        try:
+            self.command_all(
+                m.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, math.nan), "land", targets=self._armed()
+            )
+        except StationError as exc:
+            self.log(f"gcs: landing: {exc}")
 
     def _armed(self) -> list[int]:
         """Vehicles armed now (a vehicle landed from the browser view is not)."""
