@@ -24,7 +24,7 @@ from protocol.mavlink import (
     mavlink2,
     parse_datagram,
 )
-from protocol.signing import SignedParser, make_parser
+from protocol.signing import SignedParser, make_parser, pack
 
 m = mavlink2
 RCVBUF_BYTES = 4 << 20
@@ -137,12 +137,7 @@ class MavHub:
         msg = m.MAVLink_command_long_message(
             cmd.target_sysid, AUTOPILOT_COMPID, cmd.command, cmd.confirmation, *cmd.params
         )
-        self.sock.sendto(self._pack(msg), v.address)
-
-    def _pack(self, msg: Any) -> bytes:
-        if isinstance(self.mav, SignedParser):
-            self.mav.refresh_clock()
-        return bytes(msg.pack(self.mav))
+        self.sock.sendto(pack(self.mav, msg), v.address)
 
     def signing_rejections(self) -> dict[str, int]:
         """Messages refused for signing, by kind (empty without a key)."""
@@ -156,7 +151,7 @@ class MavHub:
     def send(self, sysid: int, msg: Any) -> None:
         v = self.vehicles.get(sysid)
         if v is not None:
-            self.sock.sendto(self._pack(msg), v.address)
+            self.sock.sendto(pack(self.mav, msg), v.address)
 
     def close(self) -> None:
         for w in self.tlogs.values():

@@ -167,6 +167,14 @@ class SignedParser(mavlink2.MAVLink):
         return True
 
 
+def pack(parser: mavlink2.MAVLink, msg: mavlink2.MAVLink_message) -> bytes:
+    """`msg` packed by `parser` (its sequence number; signed, on the wall clock,
+    if it is a SignedParser)."""
+    if isinstance(parser, SignedParser):
+        parser.refresh_clock()
+    return bytes(msg.pack(parser))
+
+
 def make_parser(
     key: bytes | None,
     sysid: int = 0,

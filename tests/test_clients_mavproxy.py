@@ -26,149 +26,27 @@ from __future__ import annotations
 import os
 import queue
 import re
-import socket
 import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
 
 import MAVProxy  # noqa: F401  (the client under test must be installed: fail, not skip)
 import pytest
+from sitl import CLI, Listener, child_process, stop_process
 
-from protocol.mavlink import mavlink2, new_parser, param_id_str, parse_datagram, px4_custom_mode
+from protocol.mavlink import mavlink2, px4_custom_mode
 from protocol.ports import PortPlan, free_port_offset
 from swarm_sitl.bench import fleet_scenario_text
 
-ROOT = Path(__file__).resolve().parents[1]
-CLI = [sys.executable, "-m", "swarm_sitl.cli"]
 m = mavlink2
 
 STARTUP_S = 90.0  # a vehicle process imports numpy/scipy/trimesh: slow on a loaded VM
 STEP_S = 60.0  # any one flight phase (the slowest, landing from 3.5 m, takes ~8 s)
 ARMED = m.MAV_MODE_FLAG_SAFETY_ARMED
-
-
-class Listener:
-    """A plain MAVLink endpoint (pymavlink's parser on a raw UDP socket) bound where
-    a vehicle link sends, read by a thread:
-    the latest message of each kind from the vehicle, every PARAM_VALUE, and the
-    sequence of (armed, custom_mode) states its heartbeats showed."""
-
-    def __init__(self, port: int, vehicle_sysid: int) -> None:
-        self.vid = vehicle_sysid
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", port))
-        self.sock.settimeout(0.1)
-        self._rx = new_parser()
-        self._tx = new_parser(201, 190)  # a system id no other client here uses
-        self.latest: dict[str, Any] = {}
-        self.params: dict[str, Any] = {}
-        self.modes: list[tuple[bool, int]] = []
-        self.peer: tuple[str, int] | None = None
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data, addr = self.sock.recvfrom(65535)
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            msgs, _ = parse_datagram(self._rx, data)
-            for msg in msgs:
-                if msg.get_srcSystem() != self.vid or msg.get_srcComponent() != 1:
-                    continue
-                kind = msg.get_type()
-                self.peer = addr
-                self.latest[kind] = msg
-                if kind == "PARAM_VALUE":
-                    self.params[param_id_str(msg.param_id)] = msg
-                elif kind == "HEARTBEAT":
-                    state = (bool(msg.base_mode & ARMED), msg.custom_mode)
-                    if not self.modes or self.modes[-1] != state:
-                        self.modes.append(state)
-
-    def wait(self, kind: str, cond: Callable[[Any], bool], timeout_s: float) -> Any:
-        deadline = time.monotonic() + timeout_s
-        msg = None
-        while time.monotonic() < deadline:
-            msg = self.latest.get(kind)
-            if msg is not None and cond(msg):
-                return msg
-            time.sleep(0.02)
-        raise AssertionError(f"listener: no matching {kind} in {timeout_s} s, last {msg}")
-
-    def send(self, msg: Any) -> None:
-        assert self.peer is not None, "the vehicle has not been heard yet"
-        with self._lock:
-            self.sock.sendto(msg.pack(self._tx), self.peer)
-
-    def read_param(self, name: str, timeout_s: float = 10.0) -> float:
-        """The value the vehicle holds now (PARAM_REQUEST_READ by name, retried)."""
-        deadline = time.monotonic() + timeout_s
-        self.params.pop(name, None)
-        while time.monotonic() < deadline:
-            self.send(m.MAVLink_param_request_read_message(self.vid, 1, name.encode(), -1))
-            end = time.monotonic() + 1.0
-            while time.monotonic() < end:
-                if name in self.params:
-                    return float(self.params[name].param_value)
-                time.sleep(0.02)
-        raise AssertionError(f"listener: no PARAM_VALUE {name} in {timeout_s} s")
-
-    def all_params(self, timeout_s: float = 20.0) -> dict[str, float]:
-        """The vehicle's whole parameter set (PARAM_REQUEST_LIST, missing indices
-        read one by one), checked for a consistent count and indices 0..count-1."""
-        self.params.clear()
-        self.send(m.MAVLink_param_request_list_message(self.vid, 1))
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            got = dict(self.params)
-            counts = {p.param_count for p in got.values()}
-            if got and len(counts) == 1 and len(got) == counts.pop():
-                assert sorted(p.param_index for p in got.values()) == list(range(len(got)))
-                return {name: float(p.param_value) for name, p in got.items()}
-            time.sleep(0.5)
-            if got:
-                seen = {p.param_index for p in got.values()}
-                count = next(iter(got.values())).param_count
-                for i in sorted(set(range(count)) - seen):
-                    self.send(m.MAVLink_param_request_read_message(self.vid, 1, b"", i))
-        raise AssertionError(f"listener: parameter list incomplete ({len(self.params)})")
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=5)
-        self.sock.close()
-
-
-def _stop(proc: subprocess.Popen[Any], timeout_s: float = 30.0) -> None:
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=10)
-
-
-@contextmanager
-def _process(args: list[str], log: Path) -> Iterator[subprocess.Popen[bytes]]:
-    """A child process (output to `log`), terminated and reaped however the test ends."""
-    with log.open("wb") as out:
-        proc = subprocess.Popen(args, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT)
-        try:
-            yield proc
-        finally:
-            _stop(proc)
 
 
 class MavProxy:
@@ -255,7 +133,7 @@ class MavProxy:
             self.ended_on_eof = True
         except (OSError, subprocess.TimeoutExpired):
             pass
-        _stop(self.proc, 20.0)
+        stop_process(self.proc, 20.0)
         self._reader.join(timeout=5)
         (self.state_dir / "mavproxy-output.txt").write_text("\n".join(self.lines) + "\n")
 
@@ -303,7 +181,7 @@ def test_mavproxy_detects_downloads_arms_takes_off_changes_mode_and_lands(
     args = [*CLI, "vehicle", "--id", "1", "--port-offset", str(offset), "--start=1,-2,0"]
     try:
         with (
-            _process(args, tmp_path / "vehicle.log") as vehicle,
+            child_process(args, tmp_path / "vehicle.log") as vehicle,
             _mavproxy(plan.mavproxy_master(1), tmp_path) as mp,
         ):
             listener.wait("HEARTBEAT", lambda h: True, STARTUP_S)
@@ -384,7 +262,7 @@ def test_mavproxy_downloads_the_parameters_of_one_vehicle_of_a_launch_beside_our
     state_dir = tmp_path / "mavproxy"
     state_dir.mkdir()
     try:
-        with _process(args, log) as launch:
+        with child_process(args, log) as launch:
             # the ground station arms the fleet and starts formation flight (Mission)
             listener.wait(
                 "HEARTBEAT",

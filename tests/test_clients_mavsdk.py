@@ -19,13 +19,8 @@ from __future__ import annotations
 
 import asyncio
 import math
-import socket
 import subprocess
-import sys
-import threading
-import time
-from collections.abc import Awaitable, Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Awaitable, Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -36,14 +31,13 @@ from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw
 from mavsdk.asyncio.plugins.param import ParamAsync, ParamError
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 from mavsdk.exceptions import MavsdkError
+from sitl import CLI, Listener, child_process
 
 from protocol import frames
-from protocol.mavlink import mavlink2, new_parser, param_id_str, parse_datagram, px4_custom_mode
+from protocol.mavlink import mavlink2, px4_custom_mode
 from protocol.ports import PortPlan, free_port_offset
 from swarm_sitl.bench import fleet_scenario_text
 
-ROOT = Path(__file__).resolve().parents[1]
-CLI = [sys.executable, "-m", "swarm_sitl.cli"]
 m = mavlink2
 T = TypeVar("T")
 
@@ -51,109 +45,6 @@ START_ENU_M = (2.0, 3.0, 0.0)  # the standalone vehicle's --start: north 3 m, ea
 POSITION_TOL_M = 0.1  # the issue's bound between MAVSDK's position and the simulator's
 STARTUP_S = 90.0  # a vehicle process imports numpy/scipy/trimesh: slow on a loaded VM
 STEP_S = 60.0  # any one flight phase (the slowest, landing from 3 m, takes ~8 s)
-
-
-class Listener:
-    """A plain MAVLink endpoint (pymavlink's parser on a raw UDP socket) bound where
-    a vehicle link sends, read by a thread:
-    the latest message of each kind from the vehicle, every PARAM_VALUE, and the
-    sequence of (armed, custom_mode) states its heartbeats showed."""
-
-    def __init__(self, port: int, vehicle_sysid: int) -> None:
-        self.vid = vehicle_sysid
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", port))
-        self.sock.settimeout(0.1)
-        self._rx = new_parser()
-        self._tx = new_parser(201, 190)  # a system id no other client here uses
-        self.latest: dict[str, Any] = {}
-        self.params: dict[str, Any] = {}
-        self.modes: list[tuple[bool, int]] = []
-        self.peer: tuple[str, int] | None = None
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data, addr = self.sock.recvfrom(65535)
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            msgs, _ = parse_datagram(self._rx, data)
-            for msg in msgs:
-                if msg.get_srcSystem() != self.vid or msg.get_srcComponent() != 1:
-                    continue
-                kind = msg.get_type()
-                self.peer = addr
-                self.latest[kind] = msg
-                if kind == "PARAM_VALUE":
-                    self.params[param_id_str(msg.param_id)] = msg
-                elif kind == "HEARTBEAT":
-                    state = (bool(msg.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED), msg.custom_mode)
-                    if not self.modes or self.modes[-1] != state:
-                        self.modes.append(state)
-
-    def wait(self, kind: str, cond: Callable[[Any], bool], timeout_s: float) -> Any:
-        deadline = time.monotonic() + timeout_s
-        msg = None
-        while time.monotonic() < deadline:
-            msg = self.latest.get(kind)
-            if msg is not None and cond(msg):
-                return msg
-            time.sleep(0.02)
-        raise AssertionError(f"listener: no matching {kind} in {timeout_s} s, last {msg}")
-
-    def send(self, msg: Any) -> None:
-        assert self.peer is not None, "the vehicle has not been heard yet"
-        with self._lock:
-            self.sock.sendto(msg.pack(self._tx), self.peer)
-
-    def read_param(self, name: str, timeout_s: float = 10.0) -> float:
-        """The value the vehicle holds now (PARAM_REQUEST_READ by name, retried)."""
-        deadline = time.monotonic() + timeout_s
-        self.params.pop(name, None)
-        while time.monotonic() < deadline:
-            self.send(m.MAVLink_param_request_read_message(self.vid, 1, name.encode(), -1))
-            end = time.monotonic() + 1.0
-            while time.monotonic() < end:
-                if name in self.params:
-                    return float(self.params[name].param_value)
-                time.sleep(0.02)
-        raise AssertionError(f"listener: no PARAM_VALUE {name} in {timeout_s} s")
-
-    def local_ned_m(self) -> tuple[float, float, float]:
-        p = self.latest["LOCAL_POSITION_NED"]
-        return (p.x, p.y, p.z)
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=5)
-        self.sock.close()
-
-
-def _stop(proc: subprocess.Popen[bytes], timeout_s: float = 30.0) -> None:
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=10)
-
-
-@contextmanager
-def _process(args: list[str], log: Path) -> Iterator[subprocess.Popen[bytes]]:
-    """A child process (output to `log`), terminated and reaped however the test ends."""
-    with log.open("wb") as out:
-        proc = subprocess.Popen(args, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT)
-        try:
-            yield proc
-        finally:
-            _stop(proc)
 
 
 HOME = frames.Home()  # the vehicles' default geodetic origin (`--home` not given)
@@ -325,7 +216,7 @@ def test_mavsdk_discovers_checks_health_and_flies_a_vehicle(tmp_path: Path) -> N
     try:
         args = [*CLI, "vehicle", "--id", "1", "--port-offset", str(offset)]
         args.append("--start=" + ",".join(str(c) for c in START_ENU_M))
-        with _process(args, tmp_path / "vehicle.log") as proc:
+        with child_process(args, tmp_path / "vehicle.log") as proc:
             asyncio.run(asyncio.wait_for(_fly(plan, listener), timeout=600.0))
             assert proc.poll() is None, "the vehicle process died"
         assert proc.returncode == 0, (tmp_path / "vehicle.log").read_text()[-2000:]
@@ -384,7 +275,7 @@ def test_mavsdk_reads_one_vehicle_of_a_launch_while_our_ground_station_flies_it(
     offset = free_port_offset(2)
     plan = PortPlan(offset)
     log = tmp_path / "launch.log"
-    with _process(_launch_args(tmp_path, offset, 60.0), log) as launch:
+    with child_process(_launch_args(tmp_path, offset, 60.0), log) as launch:
         asyncio.run(asyncio.wait_for(_watch_vehicle_2(plan), timeout=400.0))
         # the ground station finishes its mission undisturbed: lands, writes results
         try:

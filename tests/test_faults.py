@@ -8,7 +8,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -17,23 +16,13 @@ import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
+from sitl import CLI, ROOT, pid_of, short_paper_dynamic
 
 from protocol.mavlink import px4_custom_mode
 from protocol.ports import PortPlan, free_port_offset
 from vehicle_sim.scenario import load_scenario
 
-ROOT = Path(__file__).resolve().parents[1]
-CLI = [sys.executable, "-m", "swarm_sitl.cli"]
 HOLD, LAND, MISSION = px4_custom_mode(4, 3), px4_custom_mode(4, 6), px4_custom_mode(4, 4)
-
-
-def _scenario(tmp_path: Path, duration_s: float) -> Path:
-    src = (ROOT / "vehicle_sim" / "scenarios" / "paper-dynamic.toml").read_text()
-    src = src.replace("duration_s = 100.0", f"duration_s = {duration_s}")
-    src = src.replace('mesh = "', f'mesh = "{ROOT}/vehicle_sim/meshes/')
-    path = tmp_path / f"faults-{duration_s:.0f}s.toml"
-    path.write_text(src)
-    return path
 
 
 class Lines:
@@ -62,21 +51,9 @@ class Lines:
         return "\n".join(line for _, line in self.lines)
 
 
-def _pid_of(marker: list[str]) -> int:
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                cmd = [c.decode() for c in (entry / "cmdline").read_bytes().split(b"\0")]
-            except OSError:
-                continue
-            if all(m in cmd for m in marker) and "launch" not in cmd:
-                return int(entry.name)
-    raise AssertionError(f"no process with {marker}")
-
-
 @pytest.mark.slow
 def test_a_killed_vehicle_is_marked_lost_and_the_others_fly_on(tmp_path: Path) -> None:
-    scn_path = _scenario(tmp_path, 40.0)
+    scn_path = short_paper_dynamic(tmp_path, 40.0)
     offset = free_port_offset(4)
     out = tmp_path / "out"
     launch = subprocess.Popen(
@@ -102,7 +79,7 @@ def test_a_killed_vehicle_is_marked_lost_and_the_others_fly_on(tmp_path: Path) -
         lines.wait_for("armed in formation mode", 120)
         time.sleep(12.0)  # formation assembled
         # vehicle 2 hears the leader; vehicle 1 hears only vehicle 2 (its only path)
-        os.kill(_pid_of(["vehicle", "--id", "2", "--port-offset", str(offset)]), signal.SIGKILL)
+        os.kill(pid_of("vehicle", "--id", "2", "--port-offset", str(offset)), signal.SIGKILL)
         killed_at = time.monotonic()
         noticed_at = lines.wait_for("vehicle 2 lost", 30)
         launch.wait(timeout=180)
@@ -137,7 +114,7 @@ def _listen(plan: PortPlan, vid: int) -> mavutil.mavfile:
 def test_vehicles_hold_then_land_without_the_station_and_a_new_station_resumes(
     tmp_path: Path,
 ) -> None:
-    scn_path = _scenario(tmp_path, 20.0)
+    scn_path = short_paper_dynamic(tmp_path, 20.0)
     scn = load_scenario(str(scn_path))
     offset = free_port_offset(4)
     plan = PortPlan(offset)

@@ -18,7 +18,6 @@ import os
 import random
 import socket
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -28,6 +27,7 @@ import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
+from sitl import CLI, ROOT, pid_of, short_paper_dynamic
 
 from protocol import keys
 from protocol.mavlink import mavlink2
@@ -37,8 +37,6 @@ from vehicle_sim.scenario import load_scenario
 from vehicle_sim.swarm import simulate
 
 m = mavlink2
-ROOT = Path(__file__).resolve().parents[1]
-CLI = [sys.executable, "-m", "swarm_sitl.cli"]
 N_DATAGRAMS = 100_000
 NAN, INF = math.nan, math.inf
 
@@ -119,24 +117,8 @@ def _rss_kb(pid: int) -> int:
     raise AssertionError("no VmRSS")
 
 
-def _vehicle_pid(offset: int, vid: int) -> int:
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                cmd = (entry / "cmdline").read_bytes().split(b"\0")
-            except OSError:
-                continue
-            if b"vehicle" in cmd and str(vid).encode() in cmd and str(offset).encode() in cmd:
-                return int(entry.name)
-    raise AssertionError(f"vehicle {vid} not running")
-
-
 def test_a_flying_vehicle_shrugs_off_100k_bad_datagrams_and_zenoh_garbage(tmp_path: Path) -> None:
-    src = (ROOT / "vehicle_sim" / "scenarios" / "paper-dynamic.toml").read_text()
-    src = src.replace("duration_s = 100.0", "duration_s = 60.0")
-    src = src.replace('mesh = "', f'mesh = "{ROOT}/vehicle_sim/meshes/')
-    scn_path = tmp_path / "fuzz.toml"
-    scn_path.write_text(src)
+    scn_path = short_paper_dynamic(tmp_path, 60.0)
     scn = load_scenario(str(scn_path))
     offset = free_port_offset(4)
     plan = PortPlan(offset)
@@ -173,7 +155,7 @@ def test_a_flying_vehicle_shrugs_off_100k_bad_datagrams_and_zenoh_garbage(tmp_pa
                 break
         else:
             raise AssertionError("vehicle 1 never entered formation flight")
-        pid = _vehicle_pid(offset, 1)
+        pid = pid_of("vehicle", "--id", "1", "--port-offset", str(offset))
         rss_before_kb = _rss_kb(pid)
         beats: list[float] = []
         stop = threading.Event()

@@ -19,7 +19,6 @@ import math
 import os
 import re
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -27,25 +26,12 @@ import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
+from sitl import CLI, ROOT, short_paper_dynamic
 
 from protocol.ports import PortPlan, free_port_offset
 from vehicle_sim.scenario import load_scenario
 
-ROOT = Path(__file__).resolve().parents[1]
-CLI = [sys.executable, "-m", "swarm_sitl.cli"]
 STARTUP_S = 90.0
-
-
-def _short_scenario(tmp_path: Path, duration_s: float) -> Path:
-    """paper-dynamic cut to `duration_s`, mesh paths made absolute (as in
-    tests/test_sitl_processes.py)."""
-    src = (ROOT / "vehicle_sim" / "scenarios" / "paper-dynamic.toml").read_text()
-    assert "duration_s = 100.0" in src
-    src = src.replace("duration_s = 100.0", f"duration_s = {duration_s}")
-    src = src.replace('mesh = "', f'mesh = "{ROOT}/vehicle_sim/meshes/')
-    path = tmp_path / f"dynamic-{duration_s:.0f}s.toml"
-    path.write_text(src)
-    return path
 
 
 def test_a_lone_vehicle_drops_and_delays_what_it_receives(tmp_path: Path) -> None:
@@ -104,7 +90,7 @@ def test_a_lone_vehicle_drops_and_delays_what_it_receives(tmp_path: Path) -> Non
 
 @pytest.mark.slow
 def test_the_formation_flies_paper_dynamic_at_20_percent_loss(tmp_path: Path) -> None:
-    scn_path = _short_scenario(tmp_path, 40.0)
+    scn_path = short_paper_dynamic(tmp_path, 40.0)
     n_obstacles = len(load_scenario(str(scn_path)).obstacles)
     out = tmp_path / "lossy"
     offset = free_port_offset(4)

@@ -8,7 +8,6 @@ import math
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -17,13 +16,11 @@ import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
+from sitl import CLI, ROOT, short_paper_dynamic
 
 from protocol.ports import PortPlan, free_port_offset
 from vehicle_sim.scenario import load_scenario
 from vehicle_sim.swarm import simulate
-
-ROOT = Path(__file__).resolve().parents[1]
-CLI = [sys.executable, "-m", "swarm_sitl.cli"]
 
 
 def _wait_msg(conn, kind: str, timeout_s: float, cond=lambda m: True):
@@ -79,15 +76,6 @@ def test_vehicle_alone_is_seen_armed_and_taken_off_by_plain_pymavlink():
     assert proc.returncode == 0
 
 
-def _short_scenario(tmp_path: Path, duration_s: float) -> Path:
-    src = (ROOT / "vehicle_sim" / "scenarios" / "paper-dynamic.toml").read_text()
-    src = src.replace("duration_s = 100.0", f"duration_s = {duration_s}")
-    src = src.replace('mesh = "', f'mesh = "{ROOT}/vehicle_sim/meshes/')
-    path = tmp_path / f"dynamic-{duration_s:.0f}s.toml"
-    path.write_text(src)
-    return path
-
-
 def _launch(scn_path: Path, out: Path, clock: str = "lockstep") -> subprocess.CompletedProcess[str]:
     offset = free_port_offset(4)
     proc = subprocess.run(
@@ -113,7 +101,7 @@ def _launch(scn_path: Path, out: Path, clock: str = "lockstep") -> subprocess.Co
 
 @pytest.mark.slow
 def test_lockstep_launch_reproduces_the_in_process_run_and_itself(tmp_path):
-    scn_path = _short_scenario(tmp_path, 20.0)
+    scn_path = short_paper_dynamic(tmp_path, 20.0)
     out = tmp_path / "launch"
     _launch(scn_path, out)
     multi = np.load(out / "trajectory.npz")
@@ -176,7 +164,7 @@ def _processes_with(marker: str) -> list[int]:
 @pytest.mark.slow
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_killing_the_launcher_leaves_no_child_process(tmp_path, signum):
-    scn_path = _short_scenario(tmp_path, 100.0)
+    scn_path = short_paper_dynamic(tmp_path, 100.0)
     offset = free_port_offset(4)
     marker = f"--port-offset {offset} "
     proc = subprocess.Popen(
@@ -264,7 +252,7 @@ def test_vehicle_ignores_garbage_and_commands_for_other_systems():
 
 @pytest.mark.slow
 def test_realtime_launch_holds_the_formation_and_reports_its_timing(tmp_path):
-    scn_path = _short_scenario(tmp_path, 20.0)
+    scn_path = short_paper_dynamic(tmp_path, 20.0)
     out = tmp_path / "rt"
     proc = _launch(scn_path, out, clock="realtime")
     assert "leader-to-vehicle zenoh latency" in proc.stdout  # the figures are printed

@@ -14,7 +14,7 @@ from typing import Any
 
 from protocol.impair import DelayLine, Impairment
 from protocol.mavlink import parse_datagram
-from protocol.signing import SignedParser, make_parser
+from protocol.signing import SignedParser, make_parser, pack
 
 RCVBUF_BYTES = 1 << 20
 """Receive buffer asked of the kernel (it may grant less): the loop reads once a
@@ -64,9 +64,7 @@ class UdpMavLink:
         return dict(self.mav.rejected) if isinstance(self.mav, SignedParser) else {}
 
     def send(self, msg: Any) -> None:
-        if isinstance(self.mav, SignedParser):
-            self.mav.refresh_clock()
-        data = msg.pack(self.mav)
+        data = pack(self.mav, msg)
         for peer in self.peers:
             try:
                 self.sock.sendto(data, peer)

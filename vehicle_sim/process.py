@@ -448,8 +448,7 @@ class VehicleProcess:
         return [link.fileno() for link in self.links] + (fl.fds() if fl is not None else [])
 
     def run_lockstep(self, should_stop: Callable[[], bool]) -> None:
-        gc.collect()
-        gc.freeze()  # as in run_realtime
+        _freeze_startup_heap()
         fl = self.fleet_link
         assert fl is not None, "lockstep needs a fleet link"
         self.publish_state()
@@ -488,11 +487,7 @@ class VehicleProcess:
         self, speed: float, should_stop: Callable[[], bool], duration_s: float = math.inf
     ) -> None:
         dt = self.params.rates.control_dt_s
-        # the start-up heap (numpy, scipy, trimesh, zenoh: about half a million
-        # objects) moves out of the collector's reach: a full collection of it
-        # took tens of ms, in every vehicle at about the same moment
-        gc.collect()
-        gc.freeze()
+        _freeze_startup_heap()
         t0 = self.clock()
         while self.t_s < duration_s and not should_stop():
             target = (self.clock() - t0) * speed
@@ -619,6 +614,14 @@ class VehicleProcess:
             self.fleet_link.close()
         if self.session is not None:
             self.session.close()
+
+
+def _freeze_startup_heap() -> None:
+    """Move the start-up heap (numpy, scipy, trimesh, zenoh: about half a million
+    objects) out of the collector's reach: a full collection of it took tens of
+    ms, in every vehicle at about the same moment (a fleet-wide clock stall)."""
+    gc.collect()
+    gc.freeze()
 
 
 def _leader(ls: payloads.LeaderState) -> LeaderState:
