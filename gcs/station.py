@@ -41,6 +41,7 @@ from vehicle_sim.scenario import Scenario
 m = mavlink2
 MISSION_MODE = (4, 4)  # PX4 AUTO.MISSION: formation flight
 LANDING_TIMEOUT_S = 30.0
+START_RETRY_S = 60.0  # arming and formation start: retries of TEMPORARILY_REJECTED
 TICK_TIMEOUT_S = 30.0  # lockstep: longest wait for every vehicle to step one tick
 
 
@@ -449,12 +450,15 @@ class GroundStation:
         if before_commands is not None:
             before_commands()
         self.publish_world()
-        self.command_all(m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm")
+        # the formation data (scenario, meshes) must reach every vehicle first; a
+        # vehicle on a loaded machine may take a while, so the start is patient
+        self.command_all(m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm", retry_s=START_RETRY_S)
         main, sub = MISSION_MODE
         self.command_all(
             m.MAV_CMD_DO_SET_MODE,
             (float(m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)),
             "formation start (Mission mode)",
+            retry_s=START_RETRY_S,
         )
 
     def _tick(self, k: int) -> None:
