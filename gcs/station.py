@@ -184,7 +184,10 @@ class GroundStation:
         return self.last_tick * self.scenario.vehicle.rates.control_dt_s
 
     def _poll_zenoh(self) -> None:
-        for _, _, data in self.mailbox.drain():
+        self._take_states(self.mailbox.drain())
+
+    def _take_states(self, items: list[tuple[str, float, bytes]]) -> None:
+        for _, _, data in items:
             try:
                 st = payloads.decode(data, payloads.VehicleState)
             except payloads.PayloadError:
@@ -297,8 +300,13 @@ class GroundStation:
         n = scn.n_vehicles
         dt = scn.vehicle.rates.control_dt_s
         n_ticks = round(scn.duration_s / dt)
+        t0 = time.perf_counter()
         self._start_fleet(lambda v: 0 in self.states.get(v, {}))
-        self.log(f"gcs: {n} vehicles armed in formation mode; lockstep for {scn.duration_s:.0f} s")
+        t1 = time.perf_counter()
+        self.log(
+            f"gcs: {n} vehicles armed in formation mode ({t1 - t0:.1f} s); "
+            f"lockstep for {scn.duration_s:.0f} s"
+        )
         for k in range(n_ticks + 1):
             if self.web is not None:
                 self.web.between_ticks()
@@ -313,6 +321,7 @@ class GroundStation:
             "the last telemetry",
         )
         self.recorded_until_ms = end_ms
+        t2 = time.perf_counter()
         # land everyone (not recorded): keep ticking until all have disarmed
         self._land_all()
         k = n_ticks + 1
@@ -323,6 +332,11 @@ class GroundStation:
             self._tick(k)
             k += 1
         self.landed = not bool(self._armed())
+        self.phase_wall_s = {
+            "start": t1 - t0,
+            "mission": t2 - t1,
+            "landing": time.perf_counter() - t2,
+        }
 
     def _publish_leader_if_due(self) -> None:
         t = self.mission_time_s()
@@ -428,6 +442,13 @@ class GroundStation:
         metrics["lost_vehicles"] = {str(v): t for v, t in sorted(self.lost.items())}
         metrics["landed"] = getattr(self, "landed", None)
         metrics["signing_rejections"] = self.hub.signing_rejections()
+        phases = getattr(self, "phase_wall_s", None)
+        if phases is not None:
+            # lockstep: wall time of each phase; the mission's is the clock's speed
+            metrics["phase_wall_s"] = phases
+            metrics["mission_real_time_factor"] = self.scenario.duration_s / max(
+                phases["mission"], 1e-9
+            )
         if self.out_dir is not None:
             write_outputs(self.out_dir, self.scenario, self.method, traj, metrics)
         return metrics
@@ -474,21 +495,21 @@ class GroundStation:
         tick = payloads.ClockTick(tick=k, t_s=t_k, leader=self._leader_payload(t_k), agents=agents)
         self.pubs["tick"].put(payloads.encode(tick))
         # the telemetry of the previous tick is parsed while the vehicles step
-        # this one, and the wait below looks at zenoh first, so the ground
-        # station's MAVLink work stays off the lockstep's critical path
+        # this one, then the wait blocks on zenoh alone (one wake-up per state,
+        # no MAVLink polls in between), so the ground station's MAVLink work
+        # stays off the lockstep's critical path
         self.hub.poll()
-
-        def stepped() -> bool:
-            self._poll_zenoh()
-            return all(k + 1 in self.states.get(v, {}) for v in self.active())
-
+        self._check_links()
+        active = self.active()
         deadline = self.clock() + TICK_TIMEOUT_S
-        while not stepped():
-            select.select(self._fds(), [], [], 0.05)
-            if stepped():
-                break
-            self.hub.poll()
+        while not all(k + 1 in self.states.get(v, {}) for v in active):
+            got = self.mailbox.wait(0.05)
+            if got:
+                self._take_states(got)
+                continue
+            self.hub.poll()  # a quiet 50 ms: a vehicle may be gone
             self._check_links()
+            active = self.active()
             if self.clock() > deadline:
                 raise StationError(
                     f"timed out after {TICK_TIMEOUT_S:.0f} s waiting for tick {k} from every vehicle"

@@ -63,10 +63,27 @@ def parse_datagram(
 ) -> tuple[list[mavlink2.MAVLink_message], bool]:
     """The whole frames in one UDP datagram, and whether anything in it was bad.
 
-    Over UDP a datagram carries whole frames, so the parser starts each datagram
-    empty: a garbage datagram whose bogus header announces a long frame must not
-    swallow the valid frames of the next datagrams (it did, under fuzzing).
+    Over UDP a datagram carries whole frames (a sender may pack several in one,
+    as PX4 and our vehicles do), so the parser starts each datagram empty: a
+    garbage datagram whose bogus header announces a long frame must not swallow
+    the valid frames of the next datagrams (it did, under fuzzing).
+
+    A datagram that splits cleanly into frames (known start markers and flags,
+    lengths that add up) has each frame decoded directly (CRC, signature and
+    payload checks are pymavlink's `decode`); anything else goes through
+    pymavlink's robust byte-wise parser. Both give the same messages; the
+    direct path costs about half.
     """
+    frames = _split_frames(data)
+    if frames is not None:
+        good = []
+        bad = not frames
+        for frame in frames:
+            try:
+                good.append(parser.decode(frame))
+            except Exception:  # MAVError (CRC, signature, length) or worse on garbage
+                bad = True
+        return good, bad
     try:
         msgs = parser.parse_buffer(data) or []
         bad = False
@@ -79,6 +96,35 @@ def parse_datagram(
     parser.expected_length = mavlink2.HEADER_LEN_V1 + 2
     parser.have_prefix_error = False
     return good, bad
+
+
+def _split_frames(data: bytes) -> list[bytearray] | None:
+    """The datagram cut into frames by their headers, or None unless every byte
+    belongs to a frame with a known start marker and incompatibility flags."""
+    frames = []
+    i, n = 0, len(data)
+    while i < n:
+        magic = data[i]
+        if magic == mavlink2.PROTOCOL_MARKER_V2:
+            if i + 3 > n:
+                return None
+            flags = data[i + 2]
+            if flags & ~mavlink2.MAVLINK_IFLAG_SIGNED:
+                return None
+            size = data[i + 1] + mavlink2.HEADER_LEN_V2 + 2
+            if flags:
+                size += mavlink2.MAVLINK_SIGNATURE_BLOCK_LEN
+        elif magic == mavlink2.PROTOCOL_MARKER_V1:
+            if i + 2 > n:
+                return None
+            size = data[i + 1] + mavlink2.HEADER_LEN_V1 + 2
+        else:
+            return None
+        if i + size > n:
+            return None
+        frames.append(bytearray(data[i : i + size]))
+        i += size
+    return frames
 
 
 # ---------------------------------------------------------------- ids

@@ -110,7 +110,21 @@ class Mailbox:
         with contextlib.suppress(BlockingIOError, OSError):
             while os.read(self._r, 65536):
                 pass
-        out = []
+        return self._take([])
+
+    def wait(self, timeout_s: float) -> list[tuple[str, float, bytes]]:
+        """What arrives within `timeout_s` (at least one item, or [] at the
+        timeout), blocking on the queue itself: one futex wake-up per sample and
+        no pipe or select() syscalls, for a loop that waits on zenoh alone (the
+        lockstep ground station between ticks). The pipe is left for the next
+        drain() to empty."""
+        try:
+            first = self._queue.get(timeout=timeout_s)
+        except queue.Empty:
+            return self._take([])  # delayed items may have come due
+        return self._take([first])
+
+    def _take(self, out: list[tuple[str, float, bytes]]) -> list[tuple[str, float, bytes]]:
         get = self._queue.get_nowait
         while True:
             try:

@@ -50,10 +50,15 @@ class Listener:
     """A plain MAVLink endpoint (pymavlink's parser on a raw UDP socket) bound where
     a vehicle link sends, read by a thread:
     the latest message of each kind from the vehicle, every PARAM_VALUE, and the
-    sequence of (armed, custom_mode) states its heartbeats showed."""
+    sequence of (armed, custom_mode) states its heartbeats showed. Like every
+    ground station it answers the vehicle's heartbeats with its own (1 Hz), which
+    is what starts a vehicle's API-link streams."""
 
-    def __init__(self, port: int, vehicle_sysid: int) -> None:
+    def __init__(self, port: int, vehicle_sysid: int, heartbeat: bool = True) -> None:
+        """`heartbeat=False`: a silent listener (sends nothing unless asked)."""
         self.vid = vehicle_sysid
+        self.heartbeat = heartbeat
+        self._last_beat_s = -1e9
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", port))
         self.sock.settimeout(0.1)
@@ -82,6 +87,9 @@ class Listener:
                     continue
                 kind = msg.get_type()
                 self.peer = addr
+                if self.heartbeat and time.monotonic() - self._last_beat_s >= 1.0:
+                    self._last_beat_s = time.monotonic()
+                    self.send(m.MAVLink_heartbeat_message(m.MAV_TYPE_GCS, 8, 0, 0, 4, 3))
                 self.latest[kind] = msg
                 if kind == "PARAM_VALUE":
                     self.params[param_id_str(msg.param_id)] = msg

@@ -239,7 +239,9 @@ def test_a_flying_vehicle_shrugs_off_100k_bad_datagrams_and_zenoh_garbage(tmp_pa
     v1_log = (out / "logs" / "vehicle-1.log").read_text()
     assert "Traceback" not in v1_log and "Traceback" not in log
     stopped = next(line for line in v1_log.splitlines() if "stopped at" in line)
-    for key in ("tick", "leader", "proximity", "config", "mesh", "poses"):
+    # a lockstep vehicle reads these (the real-time keys: tests/test_fleet_link.py)
+    for key in ("tick", "config", "mesh", "poses"):
         assert f"'{key}':" in stopped, stopped
+    assert "'leader':" not in stopped, "a lockstep vehicle subscribed to the real-time leader"
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["rejected_payloads"] > 0

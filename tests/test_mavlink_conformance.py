@@ -70,6 +70,9 @@ class Vehicle:
         self.proc = subprocess.Popen(args, cwd=ROOT)
         self.backlog: list[Any] = []
         self.wait("HEARTBEAT", 30.0)
+        # as every ground station does: answer the vehicle's heartbeat with ours,
+        # which starts the API link's streams
+        self.conn.mav.heartbeat_send(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 0)
 
     def close(self) -> int | None:
         self.proc.terminate()
@@ -204,6 +207,40 @@ def test_heartbeat_is_about_1_hz(ground):
     beats = ground.collect("HEARTBEAT", 6.0)
     span = time.monotonic() - t0
     assert 0.6 <= len(beats) / span <= 1.5, f"{len(beats)} heartbeats in {span:.1f} s"
+
+
+def test_api_link_streams_start_when_a_client_is_heard():
+    """Until a client speaks on the API link the vehicle sends its heartbeat
+    only; the client's first heartbeat brings every stream."""
+    offset = free_port_offset(1)
+    plan = PortPlan(offset)
+    conn = mavutil.mavlink_connection(
+        f"udpin:127.0.0.1:{plan.vehicle_api_remote(1)[1]}", source_system=CLIENT[0]
+    )
+    proc = subprocess.Popen([*CLI, "vehicle", "--id", "1", "--port-offset", str(offset)], cwd=ROOT)
+    try:
+        assert conn.recv_match(type="HEARTBEAT", blocking=True, timeout=30.0) is not None
+        silent: set[str] = set()
+        deadline = time.monotonic() + 2.5
+        while time.monotonic() < deadline:
+            msg = conn.recv_match(blocking=True, timeout=0.2)
+            if msg is not None:
+                silent.add(msg.get_type())
+        assert silent <= {"HEARTBEAT"}, silent
+        conn.mav.heartbeat_send(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        lpn = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=5.0)
+        assert lpn is not None and lpn.get_srcSystem() == 1
+        heard: set[str] = set()
+        deadline = time.monotonic() + 2.5
+        while time.monotonic() < deadline:
+            msg = conn.recv_match(blocking=True, timeout=0.2)
+            if msg is not None:
+                heard.add(msg.get_type())
+        assert {"ATTITUDE", "GLOBAL_POSITION_INT", "SYS_STATUS", "HEARTBEAT"} <= heard, heard
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+        conn.close()
 
 
 def test_heartbeat_content_px4_quadrotor_autopilot_component(ground):

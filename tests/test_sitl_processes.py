@@ -140,7 +140,7 @@ def test_lockstep_launch_reproduces_the_in_process_run_and_itself(tmp_path):
     for key in multi.files:
         assert np.array_equal(multi[key], second[key], equal_nan=multi[key].dtype.kind == "f"), key
     m2 = json.loads((again / "metrics.json").read_text())
-    wall = {"wall_time_s", "real_time_factor"}
+    wall = {"wall_time_s", "real_time_factor", "phase_wall_s", "mission_real_time_factor"}
     assert {k: v for k, v in metrics.items() if k not in wall} == {
         k: v for k, v in m2.items() if k not in wall
     }

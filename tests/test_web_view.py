@@ -163,7 +163,9 @@ class ViserState:
 
 class ApiListener:
     """Listens on every vehicle's API link (the MAVSDK port) in a thread: the
-    latest position, heartbeat and landed state per vehicle."""
+    latest position, heartbeat and landed state per vehicle. It answers each
+    vehicle's heartbeats with its own (1 Hz), as a ground station does, which
+    starts the vehicle's API-link streams."""
 
     def __init__(self, plan: PortPlan, n: int) -> None:
         self.socks = []
@@ -182,14 +184,20 @@ class ApiListener:
 
     def _run(self) -> None:
         parser = new_parser()
+        tx = new_parser(203, 190)
+        beat = m.MAVLink_heartbeat_message(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 4, 3)
+        last_beat: dict[int, float] = {}
         while not self.stop:
-            for s in self.socks:
+            for i, s in enumerate(self.socks):
                 try:
-                    data = s.recv(65535)
+                    data, addr = s.recvfrom(65535)
                 except OSError:
                     continue
                 msgs, _ = parse_datagram(parser, data)
                 now = time.monotonic()
+                if now - last_beat.get(i, -1e9) >= 1.0:
+                    last_beat[i] = now
+                    s.sendto(beat.pack(tx), addr)
                 with self.lock:
                     for msg in msgs:
                         self._take(msg, now)

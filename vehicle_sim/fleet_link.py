@@ -6,7 +6,10 @@ subscribes only to what the vehicle of the paper knows: the scenario (formation 
 gains), the obstacles (mesh data and motion, no file paths), the clock and
 leader (ClockTick in lockstep, LeaderState in real time), the positions of
 the vehicles around it (the ground station's proximity feed, standing in for
-onboard sensing) and the states of its in-neighbours only.
+onboard sensing) and the states of its in-neighbours only. In lockstep the
+ClockTick carries the leader and the neighbours' states of that tick, so the
+real-time keys (leader, proximity, neighbour states) are not subscribed: each
+would be one more delivery per tick through the router for nothing.
 
 Every payload is decoded by protocol.payloads; anything malformed is counted
 per key and dropped, and the last good value is kept.
@@ -29,10 +32,17 @@ from vehicle_sim.scenario import Scenario, ScenarioError, load_scenario_text
 
 class FleetLink:
     def __init__(
-        self, session: zenoh.Session, fleet: str, vid: int, impairment: Impairment | None = None
+        self,
+        session: zenoh.Session,
+        fleet: str,
+        vid: int,
+        impairment: Impairment | None = None,
+        lockstep: bool = False,
     ) -> None:
-        """`impairment`: drop and delay what arrives (protocol.impair; None: clean)."""
+        """`impairment`: drop and delay what arrives (protocol.impair; None:
+        clean). `lockstep`: the clock ticks instead of the real-time feeds."""
         self.session, self.fleet, self.vid = session, fleet, vid
+        self.lockstep = lockstep
         self.rejected: dict[str, int] = defaultdict(int)
         self.scenario: Scenario | None = None
         self.method = "proposed"
@@ -44,19 +54,21 @@ class FleetLink:
         self.leader_arrivals: list[tuple[float, payloads.LeaderState]] = []
         """Leader messages since the owner last cleared the list (latency, clock)."""
         self.proximity: payloads.Proximity | None = None
-        self.neighbour_states: dict[int, dict[int, payloads.VehicleState]] = defaultdict(dict)
         self.latest_neighbour: dict[int, payloads.VehicleState] = {}
         self.ticks: list[payloads.ClockTick] = []
         self._last_config: bytes | None = None
         """The last accepted scenario config, as received."""
         self.mailbox = Mailbox(session, impairment)
+        clock_keys = (
+            (("tick", keys.clock_tick(fleet)),)
+            if lockstep
+            else (("leader", keys.leader_state(fleet)), ("proximity", keys.proximity(fleet)))
+        )
         for tag, key in (
             ("config", keys.scenario_config(fleet)),
             ("mesh", keys.obstacle_mesh_any(fleet)),
             ("poses", keys.obstacle_poses(fleet)),
-            ("tick", keys.clock_tick(fleet)),
-            ("leader", keys.leader_state(fleet)),
-            ("proximity", keys.proximity(fleet)),
+            *clock_keys,
         ):
             self.mailbox.subscribe(tag, key)
         self._neighbours: set[int] = set()
@@ -99,10 +111,7 @@ class FleetLink:
             if st.vid != j:
                 self.rejected[tag] += 1
                 return
-            self.neighbour_states[j][st.tick] = st
             self.latest_neighbour[j] = st
-            for k in [k for k in self.neighbour_states[j] if k < st.tick - 50]:
-                del self.neighbour_states[j][k]
         elif tag == "config":
             cfg = payloads.decode(data, payloads.ScenarioConfig)
             try:
@@ -131,6 +140,8 @@ class FleetLink:
                 self._obstacles = None
 
     def _subscribe_neighbours(self, scn: Scenario) -> None:
+        if self.lockstep:
+            return  # the ClockTick carries them
         wanted = {j + 1 for j, _ in scn.topology.in_neighbours(self.vid - 1)}
         for j in self._neighbours - wanted:
             self.mailbox.unsubscribe(f"vehicle/{j}")

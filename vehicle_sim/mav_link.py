@@ -23,6 +23,9 @@ MAX_DATAGRAMS_PER_RECEIVE = 200
 """Per link and call (once or twice a tick): 20,000 datagrams/s at 100 Hz, far
 above any client's needs; beyond it a flood waits in (and overflows) the
 socket buffer instead of stealing the control loop's time."""
+MAX_DATAGRAM_BYTES = 1472
+"""Several messages share one datagram (`send_batch`) up to this size: an
+Ethernet MTU's UDP payload, so a link across machines never fragments."""
 MAX_PEERS = 4
 """Learned reply addresses kept per link (a flood from many ports cannot grow it)."""
 
@@ -64,7 +67,24 @@ class UdpMavLink:
         return dict(self.mav.rejected) if isinstance(self.mav, SignedParser) else {}
 
     def send(self, msg: Any) -> None:
-        data = pack(self.mav, msg)
+        self._sendto(pack(self.mav, msg))
+
+    def send_batch(self, msgs: list[Any]) -> None:
+        """The messages of one tick in as few datagrams as fit (as PX4 does):
+        one syscall instead of several, here and at the receiver."""
+        chunks: list[bytes] = []
+        size = 0
+        for msg in msgs:
+            data = pack(self.mav, msg)
+            if chunks and size + len(data) > MAX_DATAGRAM_BYTES:
+                self._sendto(b"".join(chunks))
+                chunks, size = [], 0
+            chunks.append(data)
+            size += len(data)
+        if chunks:
+            self._sendto(b"".join(chunks))
+
+    def _sendto(self, data: bytes) -> None:
         for peer in self.peers:
             try:
                 self.sock.sendto(data, peer)

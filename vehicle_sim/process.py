@@ -81,6 +81,9 @@ class VehicleProcess:
     fleet: str | None = None
     """zenoh fleet name; None flies alone without a formation link."""
     clock: Callable[[], float] = time.monotonic
+    lockstep: bool = False
+    """Driven by the ground station's ClockTick (run_lockstep) rather than the
+    wall clock: decides what the fleet link subscribes to."""
     should_stop: Callable[[], bool] = lambda: False
     """Checked while waiting for the router, so a stop request is never stuck."""
     signing_key: bytes | None = None
@@ -135,6 +138,12 @@ class VehicleProcess:
         self.every = [{n: self._ticks(s) for n, s in d.items()} for d in self.defaults_s]
         """Per link: message name -> period in ticks (0 = off), SET_MESSAGE_INTERVAL."""
         self.pending_once: list[set[str]] = [set(), set()]
+        self.client_heard = [False, True]
+        """Per link: streams beyond the heartbeat go out. The API link starts
+        streaming when a client is first heard on it (every GCS, MAVSDK and
+        MAVProxy sends a heartbeat as soon as it sees ours); until then it
+        sends the 1 Hz HEARTBEAT only, so a fleet nobody watches through its
+        API ports spends nothing there. The ground-station link always streams."""
         self.ctx = telemetry.TelemetryContext(self.home, 0, telemetry.UID_BASE | self.vid)
         self.ignored_other_target = 0
         self.retries = [mav_commands.RetryCache(), mav_commands.RetryCache()]
@@ -158,7 +167,9 @@ class VehicleProcess:
                 retry_for_s=ROUTER_WAIT_S,
                 should_stop=self.should_stop,
             )
-            self.fleet_link = FleetLink(self.session, self.fleet, self.vid, self.impairments[0])
+            self.fleet_link = FleetLink(
+                self.session, self.fleet, self.vid, self.impairments[0], lockstep=self.lockstep
+            )
 
     def _impairment(self, stream: int) -> Impairment | None:
         """Stream 0 (zenoh), 1 (API link), 2 (ground-station link): its own
@@ -211,6 +222,7 @@ class VehicleProcess:
     def handle_mavlink(self) -> None:
         for index, link in enumerate(self.links):
             for msg, _ in link.receive():
+                self.client_heard[index] = True
                 if not self._for_me(msg):
                     self.ignored_other_target += 1
                     continue
@@ -395,31 +407,37 @@ class VehicleProcess:
 
     def send_telemetry(self) -> None:
         """The messages due at this tick on each link (stamped with the simulated
-        time t_s); a message due on both links is built once."""
+        time t_s), in one datagram per link; a message due on both links is
+        built once."""
         body = self.state.vehicle.body
         bp = self.tunables().battery
         built: dict[str, Any] = {}
         for index, link in enumerate(self.links):
             every, once = self.every[index], self.pending_once[index]
             due = [n for n, k in every.items() if k and self.tick % k == 0]
+            if not self.client_heard[index]:
+                due = [n for n in due if n == "HEARTBEAT"]
             due += sorted(once - set(due))
             once.clear()
+            batch = []
             for name in due:
                 if name not in built:
                     built[name] = telemetry.build(
                         name, self.ap, body, self.ctx, self.t_s, self.battery, bp
                     )
                 if built[name] is not None:
-                    link.send(built[name])
-        gcs_every = self.every[1].get("LOCAL_POSITION_NED", 2)
-        if gcs_every and self.tick % gcs_every == 0:  # formation telemetry, beside each sample
-            t_ms = round(self.t_s * 1000.0)
-            dh = self.state.vehicle.position.dist_hat_mps2
-            self.links[1].send(
-                m.MAVLink_named_value_int_message(t_ms, b"FORM_AVD", self.flags_since_sample)
-            )
-            self.links[1].send(m.MAVLink_debug_vect_message(b"DHAT", t_ms * 1000, *dh))
-            self.flags_since_sample = 0
+                    batch.append(built[name])
+            gcs_every = every.get("LOCAL_POSITION_NED", 2) if index == 1 else 0
+            if gcs_every and self.tick % gcs_every == 0:  # formation telemetry, beside each sample
+                t_ms = round(self.t_s * 1000.0)
+                dh = self.state.vehicle.position.dist_hat_mps2
+                batch.append(
+                    m.MAVLink_named_value_int_message(t_ms, b"FORM_AVD", self.flags_since_sample)
+                )
+                batch.append(m.MAVLink_debug_vect_message(b"DHAT", t_ms * 1000, *dh))
+                self.flags_since_sample = 0
+            if batch:
+                link.send_batch(batch)
 
     def publish_state(self) -> None:
         fl = self.fleet_link
@@ -653,6 +671,7 @@ def run_vehicle_cli(
             home,
             start_enu_m,
             fleet=fleet,
+            lockstep=clock_mode == "lockstep",
             should_stop=lambda: stop["flag"],
             signing_key=signing_key,
             impairment=impairment,

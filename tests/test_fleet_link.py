@@ -1,0 +1,126 @@
+"""A vehicle's zenoh side on real sessions (loopback router, multicast off):
+it subscribes to what its clock needs, and garbage on the real-time keys
+(leader, proximity, its neighbour's state) is counted and dropped while the
+last good value is kept. The lockstep keys are fuzzed in a whole flight
+(tests/test_fuzz.py)."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator
+
+import msgspec
+import pytest
+import zenoh
+from sitl import ROOT
+
+from protocol import keys, payloads
+from protocol.ports import PortPlan, free_port_offset
+from protocol.session import client_config, open_session, router_config
+from vehicle_sim.fleet_link import FleetLink
+
+SCENARIO = ROOT / "vehicle_sim" / "scenarios" / "paper-dynamic.toml"
+
+
+@pytest.fixture()
+def sessions() -> Iterator[tuple[zenoh.Session, zenoh.Session]]:
+    plan = PortPlan(free_port_offset(4))
+    router = open_session(router_config([plan.zenoh_endpoint]))
+    client = open_session(lambda: client_config([plan.zenoh_endpoint]), retry_for_s=10.0)
+    yield router, client
+    client.close()
+    router.close()
+
+
+def _until(cond: Callable[[], bool], fl: FleetLink, timeout_s: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.01)
+        fl.poll()
+
+
+def _config() -> bytes:
+    return payloads.encode(
+        payloads.ScenarioConfig(
+            toml_text=SCENARIO.read_text(encoding="utf-8"),
+            method="proposed",
+            obstacle_names=(),
+        )
+    )
+
+
+def _state(vid: int, tick: int) -> payloads.VehicleState:
+    return payloads.VehicleState(
+        vid=vid,
+        t_s=tick * 0.01,
+        tick=tick,
+        agent_pos_enu_m=(1.0, 2.0, 3.0),
+        agent_vel_enu_mps=(0.0, 0.0, 0.0),
+        pos_enu_m=(1.0, 2.0, 3.0),
+        vel_enu_mps=(0.0, 0.0, 0.0),
+        q_wxyz=(1.0, 0.0, 0.0, 0.0),
+        armed=True,
+        landed=False,
+        mode="Mission",
+    )
+
+
+def test_realtime_keys_refuse_garbage_and_keep_the_last_good_value(
+    sessions: tuple[zenoh.Session, zenoh.Session],
+) -> None:
+    router, client = sessions
+    fleet = "fleetlink"
+    fl = FleetLink(client, fleet, 1)
+    assert "tick" not in fl.mailbox.tags()  # real time: no clock ticks
+    router.put(keys.scenario_config(fleet), _config())
+    _until(lambda: fl.scenario is not None, fl)
+    assert "vehicle/2" in fl.mailbox.tags()  # paper-dynamic: vehicle 1 hears vehicle 2
+    time.sleep(0.3)  # the new subscription reaches the router
+    good_leader = payloads.LeaderState(
+        t_s=1.0, pos_enu_m=(0.6, 0.0, 2.0), vel_enu_mps=(0.6, 0.1, 0.0), acc_enu_mps2=(0, 0, 0)
+    )
+    router.put(keys.leader_state(fleet), payloads.encode(good_leader))
+    router.put(keys.vehicle_state(fleet, 2), payloads.encode(_state(2, 5)))
+    _until(lambda: fl.leader is not None and 2 in fl.latest_neighbour, fl)
+    enc = msgspec.msgpack.encode
+    nan_leader = enc(
+        {
+            "type": "LeaderState",
+            "schema": 1,
+            "t_s": 2.0,
+            "pos_enu_m": [math.nan, 0.0, 2.0],
+            "vel_enu_mps": [0.0, 0.0, 0.0],
+            "acc_enu_mps2": [0.0, 0.0, 0.0],
+        }
+    )
+    garbage = [b"", b"\xc1\xff", enc([1, 2, 3]), nan_leader]
+    for data in garbage:
+        router.put(keys.leader_state(fleet), data)
+        router.put(keys.proximity(fleet), data)
+        router.put(keys.vehicle_state(fleet, 2), data)
+    # vehicle 3 claiming to be vehicle 2 on vehicle 2's key
+    router.put(keys.vehicle_state(fleet, 2), payloads.encode(_state(3, 6)))
+    n = len(garbage)
+    _until(
+        lambda: (
+            fl.rejected["leader"] == n
+            and fl.rejected["proximity"] == n
+            and fl.rejected["vehicle/2"] == n + 1
+        ),
+        fl,
+    )
+    assert fl.leader == good_leader
+    assert fl.latest_neighbour[2] == _state(2, 5)
+    assert fl.proximity is None
+
+
+def test_lockstep_subscribes_to_the_clock_only(
+    sessions: tuple[zenoh.Session, zenoh.Session],
+) -> None:
+    router, client = sessions
+    fl = FleetLink(client, "fleetlock", 1, lockstep=True)
+    router.put(keys.scenario_config("fleetlock"), _config())
+    _until(lambda: fl.scenario is not None, fl)
+    assert sorted(fl.mailbox.tags()) == ["config", "mesh", "poses", "tick"]
