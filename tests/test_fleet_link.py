@@ -119,8 +119,17 @@ def test_realtime_keys_refuse_garbage_and_keep_the_last_good_value(
 def test_lockstep_subscribes_to_the_clock_only(
     sessions: tuple[zenoh.Session, zenoh.Session],
 ) -> None:
+    """No real-time feeds; each ClockTick goes straight to `on_tick`."""
     router, client = sessions
     fl = FleetLink(client, "fleetlock", 1, lockstep=True)
+    got: list[bytes] = []
+    fl.on_tick = got.append
     router.put(keys.scenario_config("fleetlock"), _config())
     _until(lambda: fl.scenario is not None, fl)
-    assert sorted(fl.mailbox.tags()) == ["config", "mesh", "poses", "tick"]
+    assert sorted(fl.mailbox.tags()) == ["config", "mesh", "poses"]
+    time.sleep(0.3)  # the subscriptions reach the router
+    router.put(keys.leader_state("fleetlock"), b"not for a lockstep vehicle")
+    router.put(keys.clock_tick("fleetlock"), b"tick 0")
+    _until(lambda: got == [b"tick 0"], fl)
+    assert fl.rejected == {} and fl.leader is None
+    fl.close()

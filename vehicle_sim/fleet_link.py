@@ -9,7 +9,9 @@ the vehicles around it (the ground station's proximity feed, standing in for
 onboard sensing) and the states of its in-neighbours only. In lockstep the
 ClockTick carries the leader and the neighbours' states of that tick, so the
 real-time keys (leader, proximity, neighbour states) are not subscribed: each
-would be one more delivery per tick through the router for nothing.
+would be one more delivery per tick through the router for nothing. The
+ClockTick itself is handed to the owner's `on_tick` on zenoh's thread, as it
+arrives, rather than through the mailbox (see VehicleProcess.run_lockstep).
 
 Every payload is decoded by protocol.payloads; anything malformed is counted
 per key and dropped, and the last good value is kept.
@@ -17,7 +19,9 @@ per key and dropped, and the last good value is kept.
 
 from __future__ import annotations
 
+import contextlib
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -60,10 +64,21 @@ class FleetLink:
         """The last accepted scenario config, as received."""
         self.mailbox = Mailbox(session, impairment)
         clock_keys = (
-            (("tick", keys.clock_tick(fleet)),)
+            ()
             if lockstep
             else (("leader", keys.leader_state(fleet)), ("proximity", keys.proximity(fleet)))
         )
+        self.on_tick: Callable[[bytes], None] | None = None
+        """Lockstep: called with each ClockTick payload on zenoh's thread."""
+        self._tick_sub: zenoh.Subscriber[None] | None = None
+        if lockstep:
+
+            def on_sample(sample: zenoh.Sample) -> None:
+                handler = self.on_tick
+                if handler is not None:
+                    handler(sample.payload.to_bytes())
+
+            self._tick_sub = session.declare_subscriber(keys.clock_tick(fleet), on_sample)
         for tag, key in (
             ("config", keys.scenario_config(fleet)),
             ("mesh", keys.obstacle_mesh_any(fleet)),
@@ -97,9 +112,7 @@ class FleetLink:
         # stall the whole fleet's clocks
         if tag == "config" and data == self._last_config:
             return
-        if tag == "tick":
-            self.ticks.append(payloads.decode(data, payloads.ClockTick))
-        elif tag == "leader":
+        if tag == "leader":
             ls = payloads.decode(data, payloads.LeaderState)
             self.leader = ls
             self.leader_arrivals.append((arrived_mono_s, ls))
@@ -186,4 +199,8 @@ class FleetLink:
         self._state_pub.put(payloads.encode(st))
 
     def close(self) -> None:
+        self.on_tick = None
+        if self._tick_sub is not None:
+            with contextlib.suppress(Exception):
+                self._tick_sub.undeclare()
         self.mailbox.close()

@@ -11,8 +11,9 @@ Two clocks drive the same `step()`:
 - real time: ticks follow the wall clock, scaled by `speed`, and the loop
   catches up in simulated time when the OS wakes it late instead of dropping
   steps;
-- lockstep: the ground station's ClockTick k starts tick k, and the vehicle's
-  state of tick k + 1 reports it done.
+- lockstep: the ground station's ClockTick k starts tick k (stepped on
+  zenoh's thread as it arrives), and the vehicle's state of tick k + 1
+  reports it done.
 
 Telemetry is stamped with simulated time and sent on tick boundaries, so a
 lockstep run is deterministic whatever order datagrams arrive in.
@@ -34,6 +35,7 @@ import gc
 import math
 import select
 import signal
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -466,34 +468,68 @@ class VehicleProcess:
         return [link.fileno() for link in self.links] + (fl.fds() if fl is not None else [])
 
     def run_lockstep(self, should_stop: Callable[[], bool]) -> None:
+        """Step once per ClockTick, on zenoh's thread as the tick arrives.
+
+        Stepping in the subscriber's callback saves, per tick, the hand-over to
+        this thread (a wake-up through the mailbox's pipe, select() and the GIL
+        changing hands): about 15 % of a lockstep tick on two cores. One lock
+        makes the callback and this thread (MAVLink between ticks, the wall-clock
+        heartbeat) take turns, so the vehicle is only ever touched by one."""
         _freeze_startup_heap()
         fl = self.fleet_link
         assert fl is not None, "lockstep needs a fleet link"
-        self.publish_state()
+        lock = threading.Lock()
+
+        def on_tick(data: bytes) -> None:
+            try:
+                tick = payloads.decode(data, payloads.ClockTick)
+            except payloads.PayloadError:
+                tick = None
+            with lock:
+                if tick is None:
+                    fl.rejected["tick"] += 1
+                    return
+                fl.ticks.append(tick)
+                self._run_due_ticks(fl)
+
+        with lock:
+            self.publish_state()
+        fl.on_tick = on_tick
         last_beat = last_state = -1e9
-        while not should_stop():
-            self.handle_mavlink()
-            fl.poll()
+        try:
+            while not should_stop():
+                with lock:
+                    self.handle_mavlink()
+                    fl.poll()
+                    self._run_due_ticks(fl)
+                    # the link stays alive on the wall clock too, ticking or not (a
+                    # slow lockstep or a MAVLink flood must not starve the heartbeat;
+                    # not part of the recorded stream)
+                    now = self.clock()
+                    if now - last_beat >= 1.0:
+                        beat = telemetry.heartbeat(self.ap)
+                        for link in self.links:
+                            link.send(beat)
+                        last_beat = now
+                    # until the first tick, the initial state for late subscribers
+                    if self.tick == 0 and now - last_state >= 0.1:
+                        self.publish_state()
+                        last_state = now
+                select.select(self._fds(), [], [], 0.1)
+        finally:
+            fl.on_tick = None
+            lock.acquire()  # a tick being stepped finishes before the links close
+            lock.release()
+
+    def _run_due_ticks(self, fl: FleetLink) -> None:
+        """Step every tick that is due, in order (the caller holds the lock)."""
+        while True:
             tick_msg = next((t for t in fl.ticks if t.tick == self.tick), None)
             fl.ticks = [t for t in fl.ticks if t.tick > self.tick]
-            # the link stays alive on the wall clock too, ticking or not (a slow
-            # lockstep or a MAVLink flood must not starve the heartbeat; not part
-            # of the recorded stream)
-            now = self.clock()
-            if now - last_beat >= 1.0:
-                beat = telemetry.heartbeat(self.ap)
-                for link in self.links:
-                    link.send(beat)
-                last_beat = now
             if tick_msg is None:
-                # between ticks: until the first tick, the initial state for late
-                # subscribers
-                if self.tick == 0 and now - last_state >= 0.1:
-                    self.publish_state()
-                    last_state = now
-                select.select(self._fds(), [], [], 0.1)
-                continue
+                return
             self.handle_mavlink()  # commands sent before this tick apply to it
+            fl.poll()
             leader = _leader(tick_msg.leader)
             positions = {vid: pos for vid, pos, _ in tick_msg.agents}
             agents = {vid: AgentState(pos, vel) for vid, pos, vel in tick_msg.agents}
