@@ -457,7 +457,8 @@ class GroundStation:
         self, has_state: Callable[[int], bool], before_commands: Callable[[], None] | None = None
     ) -> None:
         """Wait for every vehicle (heartbeat, and a state on zenoh that passes
-        `has_state`), publish the world, then arm all and start formation flight."""
+        `has_state`), publish the world, arm all, call `before_commands` (the
+        real-time mission clock's start) and start formation flight."""
         n = self.scenario.n_vehicles
         self.log(
             f"gcs: waiting for {n} vehicles on udp {self.plan.gcs_port} and zenoh {self.plan.zenoh_endpoint}"
@@ -468,12 +469,16 @@ class GroundStation:
         self._wait(
             lambda: all(has_state(v) for v in range(1, n + 1)), 60.0, "vehicle states on zenoh"
         )
+        self.publish_world()
+        # the formation data (scenario, meshes) must reach every vehicle first (a
+        # vehicle refuses to arm until it has it); a vehicle on a loaded machine
+        # may take a while, so the start is patient
+        self.command_all(m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm", retry_s=START_RETRY_S)
+        # the mission clock starts once the whole fleet holds the formation data
+        # and is armed: in real time, a fleet parsing the scenario at once is a
+        # CPU burst that must not count against the mission's clock
         if before_commands is not None:
             before_commands()
-        self.publish_world()
-        # the formation data (scenario, meshes) must reach every vehicle first; a
-        # vehicle on a loaded machine may take a while, so the start is patient
-        self.command_all(m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm", retry_s=START_RETRY_S)
         main, sub = MISSION_MODE
         self.command_all(
             m.MAV_CMD_DO_SET_MODE,

@@ -41,6 +41,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+import numpy as np
+
 from protocol import frames, payloads
 from protocol.impair import Impairment
 from protocol.mavlink import (
@@ -204,6 +206,14 @@ class VehicleProcess:
             f"{counts['replay']} replayed"
         )
         self.announce(events.Event(events.Severity.WARNING, text[: events.STATUSTEXT_MAX]))
+
+    def _phase(self, period_ticks: int) -> int:
+        """Where in its period this vehicle does periodic work of a period above
+        5 ticks (streams below 20 Hz, the 1 Hz checks and reports): spread by
+        vehicle id, so a fleet whose clocks run together does not do it all in
+        one tick (24 vehicles' once-a-second work at once stalled every clock).
+        The 50 Hz samples the ground station records stay on the common grid."""
+        return 0 if period_ticks <= 5 else self.vid * 37 % period_ticks
 
     def _ticks(self, interval_s: float) -> int:
         """Period in ticks; 0 (not streamed) for an interval of 0 or less."""
@@ -395,7 +405,7 @@ class VehicleProcess:
             self.battery, body.rotor_radps, self.params.rates.control_dt_s, self._air(), bp
         )
         self.tick += 1
-        if self.tick % BATTERY_CHECK_TICKS == 0:
+        if self.tick % BATTERY_CHECK_TICKS == self._phase(BATTERY_CHECK_TICKS):
             if self.signing_key is not None:
                 self._report_rejections()
             level = battery.charge_level(self.battery, bp)
@@ -416,7 +426,7 @@ class VehicleProcess:
         built: dict[str, Any] = {}
         for index, link in enumerate(self.links):
             every, once = self.every[index], self.pending_once[index]
-            due = [n for n, k in every.items() if k and self.tick % k == 0]
+            due = [n for n, k in every.items() if k and (self.tick + self._phase(k)) % k == 0]
             if not self.client_heard[index]:
                 due = [n for n in due if n == "HEARTBEAT"]
             due += sorted(once - set(due))
@@ -561,7 +571,9 @@ class VehicleProcess:
                 self.step(inputs)
                 if self.tick % 2 == 0:
                     self.publish_state()
-                if self.fleet_link is not None and self.tick % 100 == 0:
+                # once a second, each vehicle at its own phase: a fleet whose
+                # clocks run together must not do its periodic work in one tick
+                if self.fleet_link is not None and self.tick % 100 == self._phase(100):
                     for msg in self.realtime_report():
                         for link in self.links:
                             link.send(msg)
@@ -649,15 +661,15 @@ class VehicleProcess:
 
     def realtime_report(self) -> Any:
         """Leader latency (p50, p99) and worst clock lag, as NAMED_VALUE_FLOATs."""
-        lat = sorted(self.leader_latency_ms)
         t_ms = round(self.t_s * 1000.0)
-
-        def pct(q: float) -> float:
-            return lat[min(len(lat) - 1, int(q * len(lat)))] if lat else math.nan
-
+        if self.leader_latency_ms:  # numpy: sorting 20,000 floats in Python took ~3 ms
+            lat = np.fromiter(self.leader_latency_ms, float, len(self.leader_latency_ms))
+            p50, p99 = (float(x) for x in np.quantile(lat, (0.5, 0.99), method="lower"))
+        else:
+            p50 = p99 = math.nan
         return [
-            m.MAVLink_named_value_float_message(t_ms, b"LDR_P50", pct(0.5)),
-            m.MAVLink_named_value_float_message(t_ms, b"LDR_P99", pct(0.99)),
+            m.MAVLink_named_value_float_message(t_ms, b"LDR_P50", p50),
+            m.MAVLink_named_value_float_message(t_ms, b"LDR_P99", p99),
             m.MAVLink_named_value_float_message(t_ms, b"LAG_MAX", self.max_lag_s * 1000.0),
         ]
 
