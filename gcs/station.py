@@ -42,7 +42,9 @@ m = mavlink2
 MISSION_MODE = (4, 4)  # PX4 AUTO.MISSION: formation flight
 LANDING_TIMEOUT_S = 30.0
 START_RETRY_S = 60.0  # arming and formation start: retries of TEMPORARILY_REJECTED
-TICK_TIMEOUT_S = 30.0  # lockstep: longest wait for every vehicle to step one tick
+TICK_TIMEOUT_S = 30.0
+SETTLED_TICK = 100
+"""Real time: a vehicle joins the mission once its state shows this tick."""  # lockstep: longest wait for every vehicle to step one tick
 
 
 def freeze_startup_heap() -> None:
@@ -377,7 +379,13 @@ class GroundStation:
             self.mission_t0 = self.clock()
             self.wall_t0 = time.monotonic()
 
-        self._start_fleet(lambda v: bool(self.states.get(v)), before_commands=start_clock)
+        # a vehicle counts once its loop has run a second (tick 100): the last
+        # ones to start are otherwise still in their slow first ticks (cold code
+        # paths) when the mission clock starts
+        self._start_fleet(
+            lambda v: max(self.states.get(v, {0: None}), default=0) >= SETTLED_TICK,
+            before_commands=start_clock,
+        )
         self.log(
             f"gcs: {n} vehicles armed in formation mode; real time x{speed:g} for {scn.duration_s:.0f} s"
         )

@@ -68,10 +68,18 @@ class Mailbox:
     number of keys. Decoding is the owner's business (protocol.payloads).
     """
 
-    def __init__(self, session: zenoh.Session, impairment: Impairment | None = None) -> None:
+    def __init__(
+        self,
+        session: zenoh.Session,
+        impairment: Impairment | None = None,
+        wake_pipe: bool = True,
+    ) -> None:
         """`impairment`: drop and delay what arrives (protocol.impair), for tests
-        and experiments over a bad network; None is a clean link."""
+        and experiments over a bad network; None is a clean link. `wake_pipe`:
+        False for an owner that never waits on `fileno()` (a real-time vehicle
+        polls once a tick), which spares a write and a read syscall per sample."""
         self.session = session
+        self._wake = wake_pipe
         self._line: DelayLine[tuple[str, float, bytes]] | None = (
             DelayLine(impairment) if impairment is not None and impairment.active else None
         )
@@ -84,12 +92,13 @@ class Mailbox:
     def subscribe(self, tag: str, key: str) -> None:
         """Deliver samples on `key` (a key expression) under `tag`."""
         self.unsubscribe(tag)
-        put, w = self._queue.put, self._w
+        put, w, wake = self._queue.put, self._w, self._wake
 
         def on_sample(sample: zenoh.Sample) -> None:
             put((tag, time.monotonic(), sample.payload.to_bytes()))
-            with contextlib.suppress(BlockingIOError, OSError):
-                os.write(w, b"\0")
+            if wake:
+                with contextlib.suppress(BlockingIOError, OSError):
+                    os.write(w, b"\0")
 
         self._subs[tag] = self.session.declare_subscriber(key, on_sample)
 
@@ -107,9 +116,10 @@ class Mailbox:
 
     def drain(self) -> list[tuple[str, float, bytes]]:
         """Everything that arrived since the last call, oldest first."""
-        with contextlib.suppress(BlockingIOError, OSError):
-            while os.read(self._r, 65536):
-                pass
+        if self._wake:
+            with contextlib.suppress(BlockingIOError, OSError):
+                while os.read(self._r, 65536):
+                    pass
         return self._take([])
 
     def wait(self, timeout_s: float) -> list[tuple[str, float, bytes]]:

@@ -154,8 +154,15 @@ def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str,
     table.add_row(
         "in-process (swarm-sitl run)", f"{in_process_s:.2f}", f"{duration / in_process_s:.1f}"
     )
+    phases = metrics.get("phase_wall_s", {})
+    if "mission" in phases:
+        table.add_row(
+            "lockstep, 5 processes, the mission's ticks",
+            f"{phases['mission']:.2f}",
+            f"{duration / phases['mission']:.1f}",
+        )
     table.add_row(
-        "lockstep, 5 processes, ground-station loop",
+        "lockstep, ground-station loop incl. arming and landing",
         f"{metrics['wall_time_s']:.2f}",
         f"{duration / metrics['wall_time_s']:.1f}",
     )
@@ -185,6 +192,7 @@ def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str,
     return {
         "in_process_s": in_process_s,
         "lockstep_loop_s": metrics["wall_time_s"],
+        "lockstep_mission_s": phases.get("mission", math.nan),
         "launch_s": launch_s,
         "realtime": rows,
         "largest_realtime": best["vehicles"] if best is not None else 0,

@@ -62,7 +62,8 @@ class FleetLink:
         self.ticks: list[payloads.ClockTick] = []
         self._last_config: bytes | None = None
         """The last accepted scenario config, as received."""
-        self.mailbox = Mailbox(session, impairment)
+        # real time: the owner polls once a tick and never waits on the mailbox
+        self.mailbox = Mailbox(session, impairment, wake_pipe=lockstep)
         clock_keys = (
             ()
             if lockstep
@@ -87,9 +88,13 @@ class FleetLink:
         ):
             self.mailbox.subscribe(tag, key)
         self._neighbours: set[int] = set()
-        block = zenoh.CongestionControl.BLOCK  # lockstep must not lose a message
+        # lockstep must not lose a state (it is the report that a tick is done);
+        # in real time a state is a sample that the next one supersedes, and a
+        # put that blocks because the router is busy would stall this vehicle's
+        # clock (the whole fleet's at once, when the ground station is the busy one)
+        congestion = zenoh.CongestionControl.BLOCK if lockstep else zenoh.CongestionControl.DROP
         self._state_pub = session.declare_publisher(
-            keys.vehicle_state(fleet, vid), congestion_control=block
+            keys.vehicle_state(fleet, vid), congestion_control=congestion
         )
 
     # --- receiving ---------------------------------------------------------

@@ -62,6 +62,11 @@ class UdpMavLink:
     def fileno(self) -> int:
         return self.sock.fileno()
 
+    @property
+    def holds_delayed(self) -> bool:
+        """Datagrams may come due with none arriving (an impairment's delay line)."""
+        return self._line is not None
+
     def signing_rejections(self) -> dict[str, int]:
         """Messages refused for signing, by kind (empty without a key)."""
         return dict(self.mav.rejected) if isinstance(self.mav, SignedParser) else {}

@@ -71,6 +71,12 @@ BATTERY_CHECK_TICKS = 100
 SIGNING_REPORT_PERIOD_S = 5.0
 """Rejected (unsigned, wrongly signed, replayed) MAVLink is reported in a
 STATUSTEXT when the counts grew, at most this often [s of vehicle time]."""
+REALTIME_WAKE_TICKS = 2
+"""Real time: the loop wakes when this many control ticks are due and steps
+them back to back (50 Hz wake-ups for the 100 Hz control loop): half the
+context switches of a wake-up per tick, which a large fleet on two cores
+feels; the simulated clock and every rate are unchanged, a tick runs at most
+10 ms late."""
 ROUTER_WAIT_S = 60.0  # a vehicle may start before the ground station's router  # lockstep: longest wait for a neighbour's state of this tick
 
 
@@ -135,6 +141,9 @@ class VehicleProcess:
                 )
             )
         ]
+        self._mav_poller = select.poll()
+        for link in self.links:
+            self._mav_poller.register(link.fileno(), select.POLLIN)
         self._rejections_reported = 0
         self._rejections_report_t_s = -math.inf
         self.defaults_s = (telemetry.DEFAULT_INTERVALS_S, telemetry.GCS_LINK_INTERVALS_S)
@@ -155,6 +164,10 @@ class VehicleProcess:
         self.dropped_setpoints = 0
         self._warned_frames: set[int] = set()
         self.param_server = ParamServer(self.params, self.ap_params)
+        self._in_nbrs: tuple[object, list[tuple[int, float]]] = (None, [])
+        """(scenario, its topology's in-neighbours of this vehicle)."""
+        self._others: tuple[object, list[tuple[float, float, float]]] = (None, [])
+        """(proximity message, the other vehicles' positions in it)."""
         self._config_key: tuple[object, ...] | None = None
         self._config_cache: OnboardConfig | None = None
         self.mission_offset_s: float | None = None
@@ -232,7 +245,11 @@ class VehicleProcess:
         return ts in (0, self.vid) and tc in (0, AUTOPILOT_COMPID)
 
     def handle_mavlink(self) -> None:
+        # one poll(2) for both sockets: most ticks nothing arrived on either
+        ready = {fd for fd, _ in self._mav_poller.poll(0)}
         for index, link in enumerate(self.links):
+            if link.fileno() not in ready and not link.holds_delayed:
+                continue
             for msg, _ in link.receive():
                 self.client_heard[index] = True
                 if not self._for_me(msg):
@@ -330,21 +347,23 @@ class VehicleProcess:
     def _inputs(
         self,
         leader: LeaderState | None,
-        positions: dict[int, tuple[float, float, float]],
+        others: list[tuple[float, float, float]],
         neighbour_agents: dict[int, AgentState],
     ) -> FormationInputs | None:
+        """`others`: the other vehicles' positions, in vehicle id order."""
         fl = self.fleet_link
         if fl is None or fl.scenario is None:
             return None
         scn = fl.scenario
         offsets = scn.schedule.offsets_at(self.world_t_s)
         i = self.vid - 1
+        if self._in_nbrs[0] is not scn:  # the topology's row, once per scenario
+            self._in_nbrs = (scn, scn.topology.in_neighbours(i))
         neighbours = [
             (w, neighbour_agents[j + 1], offsets[j])
-            for j, w in scn.topology.in_neighbours(i)
+            for j, w in self._in_nbrs[1]
             if j + 1 in neighbour_agents
         ]
-        others = [positions[v] for v in sorted(positions) if v != self.vid]
         # cut off from the leader by lost neighbours: follow the leader state itself
         a_i0 = failsafe.leader_weight(
             scn.topology.leader_weights[i], len(neighbours), leader is not None
@@ -541,10 +560,10 @@ class VehicleProcess:
             self.handle_mavlink()  # commands sent before this tick apply to it
             fl.poll()
             leader = _leader(tick_msg.leader)
-            positions = {vid: pos for vid, pos, _ in tick_msg.agents}
+            others = [pos for vid, pos, _ in sorted(tick_msg.agents) if vid != self.vid]
             agents = {vid: AgentState(pos, vel) for vid, pos, vel in tick_msg.agents}
             self.send_telemetry()
-            self.step(self._inputs(leader, positions, agents))
+            self.step(self._inputs(leader, others, agents))
             self.publish_state()  # tick k + 1: also the report that tick k is done
 
     def run_realtime(
@@ -578,12 +597,14 @@ class VehicleProcess:
                         for link in self.links:
                             link.send(msg)
                 n += 1
-            wait = max(0.0, (self.t_s + dt - (self.clock() - t0) * speed) / speed)
+            due_s = self.t_s + REALTIME_WAKE_TICKS * dt
+            wait = max(0.0, (due_s - (self.clock() - t0) * speed) / speed)
             if wait > 0:
-                # sleep to the next tick rather than wake on every datagram: what
-                # arrived meanwhile is taken in then (commands within one tick,
-                # zenoh data is stamped and extrapolated), and a large fleet on few
-                # cores costs about one wake-up per tick and vehicle
+                # sleep until REALTIME_WAKE_TICKS ticks are due rather than wake on
+                # every datagram: what arrived meanwhile is taken in then
+                # (commands within 20 ms, zenoh data is stamped and extrapolated),
+                # and a large fleet on few cores costs one wake-up per 20 ms and
+                # vehicle
                 time.sleep(min(wait, 0.05))
 
     def _in_mission(self) -> bool:
@@ -646,7 +667,9 @@ class VehicleProcess:
             tuple(v + a * d for v, a in zip(ls.vel_enu_mps, ls.acc_enu_mps2, strict=True)),  # type: ignore[arg-type]
             ls.acc_enu_mps2,
         )
-        positions = dict(fl.proximity.positions) if fl.proximity is not None else {}
+        if self._others[0] is not fl.proximity:  # once per proximity message
+            got = sorted(fl.proximity.positions) if fl.proximity is not None else []
+            self._others = (fl.proximity, [pos for vid, pos in got if vid != self.vid])
         agents = {}
         timeout_s = self.tunables().autopilot.neighbour_timeout_s
         for j, st in fl.latest_neighbour.items():
@@ -657,7 +680,7 @@ class VehicleProcess:
                 p + v * dj for p, v in zip(st.agent_pos_enu_m, st.agent_vel_enu_mps, strict=True)
             )
             agents[j] = AgentState(pos, st.agent_vel_enu_mps)  # type: ignore[arg-type]
-        return self._inputs(leader, positions, agents)
+        return self._inputs(leader, self._others[1], agents)
 
     def realtime_report(self) -> Any:
         """Leader latency (p50, p99) and worst clock lag, as NAMED_VALUE_FLOATs."""
