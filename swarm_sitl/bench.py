@@ -8,6 +8,7 @@ face meshes. All figures come from one run, so ratios between them are fair.
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import time
