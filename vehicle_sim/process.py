@@ -225,8 +225,10 @@ class VehicleProcess:
         5 ticks (streams below 20 Hz, the 1 Hz checks and reports): spread by
         vehicle id, so a fleet whose clocks run together does not do it all in
         one tick (24 vehicles' once-a-second work at once stalled every clock).
-        The 50 Hz samples the ground station records stay on the common grid."""
-        return 0 if period_ticks <= 5 else self.vid * 37 % period_ticks
+        The 50 Hz samples the ground station records stay on the common grid,
+        and the phase is even, so a slow message shares its tick (and its time
+        stamp) with a 50 Hz sample, as GPS_RAW_INT with GLOBAL_POSITION_INT."""
+        return 0 if period_ticks <= 5 else 2 * (self.vid * 37 % (period_ticks // 2))
 
     def _ticks(self, interval_s: float) -> int:
         """Period in ticks; 0 (not streamed) for an interval of 0 or less."""
