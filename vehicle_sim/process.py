@@ -582,10 +582,12 @@ class VehicleProcess:
                     lag_s = target - self.t_s - dt
                     if lag_s > self.max_lag_s:
                         self.max_lag_s, self.max_lag_at_s = lag_s, self.t_s
-                self.handle_mavlink()
+                if n == 0:  # what arrived since the last wake-up, once per wake-up
+                    self.handle_mavlink()
+                    if self.fleet_link is not None:
+                        self.fleet_link.poll()
                 inputs = None
                 if self.fleet_link is not None:
-                    self.fleet_link.poll()
                     inputs = self._realtime_inputs(self.fleet_link)
                     self._leader_failsafe()
                 self.send_telemetry()
