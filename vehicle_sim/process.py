@@ -517,6 +517,8 @@ class VehicleProcess:
             except payloads.PayloadError:
                 tick = None
             with lock:
+                if fl.on_tick is None:  # stopping: the links are about to close
+                    return
                 if tick is None:
                     fl.rejected["tick"] += 1
                     return
@@ -548,9 +550,8 @@ class VehicleProcess:
                         last_state = now
                 select.select(self._fds(), [], [], 0.1)
         finally:
-            fl.on_tick = None
-            lock.acquire()  # a tick being stepped finishes before the links close
-            lock.release()
+            with lock:  # a tick being stepped finishes before the links close
+                fl.on_tick = None
 
     def _run_due_ticks(self, fl: FleetLink) -> None:
         """Step every tick that is due, in order (the caller holds the lock)."""
