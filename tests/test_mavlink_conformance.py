@@ -218,24 +218,24 @@ def test_api_link_streams_start_when_a_client_is_heard():
         f"udpin:127.0.0.1:{plan.vehicle_api_remote(1)[1]}", source_system=CLIENT[0]
     )
     proc = subprocess.Popen([*CLI, "vehicle", "--id", "1", "--port-offset", str(offset)], cwd=ROOT)
-    try:
-        assert conn.recv_match(type="HEARTBEAT", blocking=True, timeout=30.0) is not None
-        silent: set[str] = set()
-        deadline = time.monotonic() + 2.5
+
+    def kinds_within(seconds: float) -> set[str]:
+        got: set[str] = set()
+        deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
             msg = conn.recv_match(blocking=True, timeout=0.2)
             if msg is not None:
-                silent.add(msg.get_type())
+                got.add(msg.get_type())
+        return got
+
+    try:
+        assert conn.recv_match(type="HEARTBEAT", blocking=True, timeout=30.0) is not None
+        silent = kinds_within(2.5)
         assert silent <= {"HEARTBEAT"}, silent
         conn.mav.heartbeat_send(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         lpn = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=5.0)
         assert lpn is not None and lpn.get_srcSystem() == 1
-        heard: set[str] = set()
-        deadline = time.monotonic() + 2.5
-        while time.monotonic() < deadline:
-            msg = conn.recv_match(blocking=True, timeout=0.2)
-            if msg is not None:
-                heard.add(msg.get_type())
+        heard = kinds_within(2.5)
         assert {"ATTITUDE", "GLOBAL_POSITION_INT", "SYS_STATUS", "HEARTBEAT"} <= heard, heard
     finally:
         proc.terminate()

@@ -11,7 +11,7 @@ ClockTick carries the leader and the neighbours' states of that tick, so the
 real-time keys (leader, proximity, neighbour states) are not subscribed: each
 would be one more delivery per tick through the router for nothing. The
 ClockTick itself is handed to the owner's `on_tick` on zenoh's thread, as it
-arrives, rather than through the mailbox (see VehicleProcess.run_lockstep).
+arrives, rather than through the mailbox (vehicle_sim.clocks).
 
 Every payload is decoded by protocol.payloads; anything malformed is counted
 per key and dropped, and the last good value is kept.

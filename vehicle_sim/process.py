@@ -7,7 +7,7 @@ The shell around the pure core. It holds:
   same code the in-process runner steps);
 - a zenoh client session (`FleetLink`) for the formation.
 
-Two clocks drive the same `step()`:
+Two clocks drive the same `step()` (their loops are vehicle_sim.clocks):
 - real time: ticks follow the wall clock, scaled by `speed`, and the loop
   catches up in simulated time when the OS wakes it late instead of dropping
   steps;
@@ -31,17 +31,13 @@ another system or component are dropped and counted.
 from __future__ import annotations
 
 import collections
-import gc
 import math
 import select
 import signal
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
-
-import numpy as np
 
 from protocol import frames, payloads
 from protocol.impair import Impairment
@@ -53,7 +49,8 @@ from protocol.ports import PortPlan
 from protocol.session import client_config, open_session
 from vehicle_sim import autopilot as ap_mod
 from vehicle_sim import battery, events, failsafe, mav_commands, parameters, telemetry
-from vehicle_sim.autopilot import AutopilotParams, Mode
+from vehicle_sim.autopilot import AutopilotParams
+from vehicle_sim.clocks import ClockLoops
 from vehicle_sim.dynamics import landed_state
 from vehicle_sim.fleet_link import FleetLink
 from vehicle_sim.formation import AgentState, LeaderState
@@ -71,17 +68,11 @@ BATTERY_CHECK_TICKS = 100
 SIGNING_REPORT_PERIOD_S = 5.0
 """Rejected (unsigned, wrongly signed, replayed) MAVLink is reported in a
 STATUSTEXT when the counts grew, at most this often [s of vehicle time]."""
-REALTIME_WAKE_TICKS = 2
-"""Real time: the loop wakes when this many control ticks are due and steps
-them back to back (50 Hz wake-ups for the 100 Hz control loop): half the
-context switches of a wake-up per tick, which a large fleet on two cores
-feels; the simulated clock and every rate are unchanged, a tick runs at most
-10 ms late."""
 ROUTER_WAIT_S = 60.0  # a vehicle may start before the ground station's router  # lockstep: longest wait for a neighbour's state of this tick
 
 
 @dataclass
-class VehicleProcess:
+class VehicleProcess(ClockLoops):
     vid: int
     plan: PortPlan
     home: frames.Home = field(default_factory=frames.Home)
@@ -498,209 +489,6 @@ class VehicleProcess:
         fl = self.fleet_link
         return [link.fileno() for link in self.links] + (fl.fds() if fl is not None else [])
 
-    def run_lockstep(self, should_stop: Callable[[], bool]) -> None:
-        """Step once per ClockTick, on zenoh's thread as the tick arrives.
-
-        Stepping in the subscriber's callback saves, per tick, the hand-over to
-        this thread (a wake-up through the mailbox's pipe, select() and the GIL
-        changing hands): about 15 % of a lockstep tick on two cores. One lock
-        makes the callback and this thread (MAVLink between ticks, the wall-clock
-        heartbeat) take turns, so the vehicle is only ever touched by one."""
-        _freeze_startup_heap()
-        fl = self.fleet_link
-        assert fl is not None, "lockstep needs a fleet link"
-        lock = threading.Lock()
-
-        def on_tick(data: bytes) -> None:
-            try:
-                tick = payloads.decode(data, payloads.ClockTick)
-            except payloads.PayloadError:
-                tick = None
-            with lock:
-                if fl.on_tick is None:  # stopping: the links are about to close
-                    return
-                if tick is None:
-                    fl.rejected["tick"] += 1
-                    return
-                fl.ticks.append(tick)
-                self._run_due_ticks(fl)
-
-        with lock:
-            self.publish_state()
-        fl.on_tick = on_tick
-        last_beat = last_state = -1e9
-        try:
-            while not should_stop():
-                with lock:
-                    self.handle_mavlink()
-                    fl.poll()
-                    self._run_due_ticks(fl)
-                    # the link stays alive on the wall clock too, ticking or not (a
-                    # slow lockstep or a MAVLink flood must not starve the heartbeat;
-                    # not part of the recorded stream)
-                    now = self.clock()
-                    if now - last_beat >= 1.0:
-                        beat = telemetry.heartbeat(self.ap)
-                        for link in self.links:
-                            link.send(beat)
-                        last_beat = now
-                    # until the first tick, the initial state for late subscribers
-                    if self.tick == 0 and now - last_state >= 0.1:
-                        self.publish_state()
-                        last_state = now
-                select.select(self._fds(), [], [], 0.1)
-        finally:
-            with lock:  # a tick being stepped finishes before the links close
-                fl.on_tick = None
-
-    def _run_due_ticks(self, fl: FleetLink) -> None:
-        """Step every tick that is due, in order (the caller holds the lock)."""
-        while True:
-            tick_msg = next((t for t in fl.ticks if t.tick == self.tick), None)
-            fl.ticks = [t for t in fl.ticks if t.tick > self.tick]
-            if tick_msg is None:
-                return
-            self.handle_mavlink()  # commands sent before this tick apply to it
-            fl.poll()
-            leader = _leader(tick_msg.leader)
-            others = [pos for vid, pos, _ in sorted(tick_msg.agents) if vid != self.vid]
-            agents = {vid: AgentState(pos, vel) for vid, pos, vel in tick_msg.agents}
-            self.send_telemetry()
-            self.step(self._inputs(leader, others, agents))
-            self.publish_state()  # tick k + 1: also the report that tick k is done
-
-    def run_realtime(
-        self, speed: float, should_stop: Callable[[], bool], duration_s: float = math.inf
-    ) -> None:
-        dt = self.params.rates.control_dt_s
-        _freeze_startup_heap()
-        t0 = self.clock()
-        while self.t_s < duration_s and not should_stop():
-            target = (self.clock() - t0) * speed
-            n = 0
-            while self.t_s + dt <= target + 1e-9 and n < 50:  # catch up, bounded per wake-up
-                if self._in_mission():  # the mission's lag, not start-up's or landing's
-                    lag_s = target - self.t_s - dt
-                    if lag_s > self.max_lag_s:
-                        self.max_lag_s, self.max_lag_at_s = lag_s, self.t_s
-                if n == 0:  # what arrived since the last wake-up, once per wake-up
-                    self.handle_mavlink()
-                    if self.fleet_link is not None:
-                        self.fleet_link.poll()
-                inputs = None
-                if self.fleet_link is not None:
-                    inputs = self._realtime_inputs(self.fleet_link)
-                    self._leader_failsafe()
-                self.send_telemetry()
-                self.step(inputs)
-                if self.tick % 2 == 0:
-                    self.publish_state()
-                # once a second, each vehicle at its own phase: a fleet whose
-                # clocks run together must not do its periodic work in one tick
-                if self.fleet_link is not None and self.tick % 100 == self._phase(100):
-                    for msg in self.realtime_report():
-                        for link in self.links:
-                            link.send(msg)
-                n += 1
-            due_s = self.t_s + REALTIME_WAKE_TICKS * dt
-            wait = max(0.0, (due_s - (self.clock() - t0) * speed) / speed)
-            if wait > 0:
-                # sleep until REALTIME_WAKE_TICKS ticks are due rather than wake on
-                # every datagram: what arrived meanwhile is taken in then
-                # (commands within 20 ms, zenoh data is stamped and extrapolated),
-                # and a large fleet on few cores costs one wake-up per 20 ms and
-                # vehicle
-                time.sleep(min(wait, 0.05))
-
-    def _in_mission(self) -> bool:
-        """Armed, with a mission clock, and within the scenario's duration."""
-        fl = self.fleet_link
-        scn = fl.scenario if fl is not None else None
-        return (
-            self.ap.armed
-            and scn is not None
-            and self.mission_offset_s is not None
-            and 0.0 <= self.world_t_s <= scn.duration_s
-        )
-
-    def _leader_failsafe(self) -> None:
-        """Hold, then land, when the leader stops (vehicle_sim.failsafe)."""
-        if self.ap.mode == Mode.FORMATION and self.formation_since_s == -math.inf:
-            self.formation_since_s = self.t_s
-        elif self.ap.mode != Mode.FORMATION:
-            self.formation_since_s = -math.inf
-        age_s = self.t_s - max(self.last_leader_arrival_s, self.formation_since_s)
-        before = self.ap
-        self.ap, self.leader_watch, note = failsafe.leader_failsafe(
-            self.ap,
-            self.state.vehicle.body,
-            self.leader_watch,
-            age_s,
-            self.t_s,
-            self.tunables().autopilot,
-        )
-        if note is not None:
-            self.announce(events.Event(events.Severity.CRITICAL, note))
-            if self.ap.mode != before.mode:
-                self.formation_since_s = -math.inf
-
-    def _realtime_inputs(self, fl: FleetLink) -> FormationInputs | None:
-        """The latest leader, neighbour and proximity data, brought to the
-        estimated mission time (each message is a linear motion sample)."""
-        for arrived_mono_s, ls in fl.leader_arrivals:
-            self.last_leader_arrival_s = self.t_s
-            if ls.t_s < self.last_leader_mission_t_s - 1.0:
-                self.mission_offset_s = None  # a new mission clock (a restarted station)
-            self.last_leader_mission_t_s = ls.t_s
-            # mission time - own time, at least as large as any single arrival shows
-            cand = ls.t_s - self.t_s
-            if self.mission_offset_s is None or cand > self.mission_offset_s:
-                self.mission_offset_s = cand
-            if ls.sent_mono_s > 0.0:  # zenoh transport latency (same host, same clock)
-                self.leader_latency_ms.append((arrived_mono_s - ls.sent_mono_s) * 1000.0)
-        fl.leader_arrivals.clear()
-        if fl.leader is None:
-            return None  # no leader yet: the autopilot holds
-        t = self.world_t_s
-        ls = fl.leader
-        d = t - ls.t_s
-        leader = LeaderState(
-            tuple(
-                p + v * d + 0.5 * a * d * d
-                for p, v, a in zip(ls.pos_enu_m, ls.vel_enu_mps, ls.acc_enu_mps2, strict=True)
-            ),  # type: ignore[arg-type]
-            tuple(v + a * d for v, a in zip(ls.vel_enu_mps, ls.acc_enu_mps2, strict=True)),  # type: ignore[arg-type]
-            ls.acc_enu_mps2,
-        )
-        if self._others[0] is not fl.proximity:  # once per proximity message
-            got = sorted(fl.proximity.positions) if fl.proximity is not None else []
-            self._others = (fl.proximity, [pos for vid, pos in got if vid != self.vid])
-        agents = {}
-        timeout_s = self.tunables().autopilot.neighbour_timeout_s
-        for j, st in fl.latest_neighbour.items():
-            dj = t - st.t_s
-            if dj > timeout_s:
-                continue  # a lost neighbour leaves the consensus term
-            pos = tuple(
-                p + v * dj for p, v in zip(st.agent_pos_enu_m, st.agent_vel_enu_mps, strict=True)
-            )
-            agents[j] = AgentState(pos, st.agent_vel_enu_mps)  # type: ignore[arg-type]
-        return self._inputs(leader, self._others[1], agents)
-
-    def realtime_report(self) -> Any:
-        """Leader latency (p50, p99) and worst clock lag, as NAMED_VALUE_FLOATs."""
-        t_ms = round(self.t_s * 1000.0)
-        if self.leader_latency_ms:  # numpy: sorting 20,000 floats in Python took ~3 ms
-            lat = np.fromiter(self.leader_latency_ms, float, len(self.leader_latency_ms))
-            p50, p99 = (float(x) for x in np.quantile(lat, (0.5, 0.99), method="lower"))
-        else:
-            p50 = p99 = math.nan
-        return [
-            m.MAVLink_named_value_float_message(t_ms, b"LDR_P50", p50),
-            m.MAVLink_named_value_float_message(t_ms, b"LDR_P99", p99),
-            m.MAVLink_named_value_float_message(t_ms, b"LAG_MAX", self.max_lag_s * 1000.0),
-        ]
-
     def close(self) -> None:
         for link in self.links:
             link.close()
@@ -708,18 +496,6 @@ class VehicleProcess:
             self.fleet_link.close()
         if self.session is not None:
             self.session.close()
-
-
-def _freeze_startup_heap() -> None:
-    """Move the start-up heap (numpy, scipy, trimesh, zenoh: about half a million
-    objects) out of the collector's reach: a full collection of it took tens of
-    ms, in every vehicle at about the same moment (a fleet-wide clock stall)."""
-    gc.collect()
-    gc.freeze()
-
-
-def _leader(ls: payloads.LeaderState) -> LeaderState:
-    return LeaderState(ls.pos_enu_m, ls.vel_enu_mps, ls.acc_enu_mps2)
 
 
 def run_vehicle_cli(
