@@ -29,12 +29,12 @@ import numpy as np
 
 from protocol import payloads
 from protocol.mavlink import mavlink2
-from vehicle_sim import failsafe, telemetry
+from vehicle_sim import events, failsafe, telemetry
 from vehicle_sim.autopilot import Mode
 from vehicle_sim.formation import AgentState, LeaderState
 
 if TYPE_CHECKING:
-    from vehicle_sim import events, parameters
+    from vehicle_sim import parameters
     from vehicle_sim.autopilot import AutopilotState
     from vehicle_sim.fleet_link import FleetLink
     from vehicle_sim.mav_link import UdpMavLink
