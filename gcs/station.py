@@ -383,7 +383,7 @@ class GroundStation:
         # ones to start are otherwise still in their slow first ticks (cold code
         # paths) when the mission clock starts
         self._start_fleet(
-            lambda v: max(self.states.get(v, {0: None}), default=0) >= SETTLED_TICK,
+            lambda v: max(self.states.get(v, ()), default=0) >= SETTLED_TICK,
             before_commands=start_clock,
         )
         self.log(

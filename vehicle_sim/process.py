@@ -155,6 +155,8 @@ class VehicleProcess(ClockLoops):
         self.dropped_setpoints = 0
         self._warned_frames: set[int] = set()
         self.param_server = ParamServer(self.params, self.ap_params)
+        self._phases: dict[int, int] = {}
+        """Period [ticks] -> this vehicle's phase in it (see _phase)."""
         self._in_nbrs: tuple[object, list[tuple[int, float]]] = (None, [])
         """(scenario, its topology's in-neighbours of this vehicle)."""
         self._others: tuple[object, list[tuple[float, float, float]]] = (None, [])
@@ -219,7 +221,11 @@ class VehicleProcess(ClockLoops):
         The 50 Hz samples the ground station records stay on the common grid,
         and the phase is even, so a slow message shares its tick (and its time
         stamp) with a 50 Hz sample, as GPS_RAW_INT with GLOBAL_POSITION_INT."""
-        return 0 if period_ticks <= 5 else 2 * (self.vid * 37 % (period_ticks // 2))
+        phase = self._phases.get(period_ticks)
+        if phase is None:  # asked for every stream and link each tick: computed once
+            phase = 0 if period_ticks <= 5 else 2 * (self.vid * 37 % (period_ticks // 2))
+            self._phases[period_ticks] = phase
+        return phase
 
     def _ticks(self, interval_s: float) -> int:
         """Period in ticks; 0 (not streamed) for an interval of 0 or less."""
