@@ -102,7 +102,10 @@ def test_free_port_offset_binds_and_skips_busy_plans() -> None:
     rng = random.Random(1)
     offset = free_port_offset(4, rng=rng)
     assert offset in DEFAULT_OFFSET_CANDIDATES
-    a, b = DEFAULT_OFFSET_CANDIDATES[:2]
+    # two plans free right now (parallel workers take random candidates, so a
+    # fixed pair may be in use by another test)
+    a = free_port_offset(3, rng=rng)
+    b = free_port_offset(3, candidates=[c for c in DEFAULT_OFFSET_CANDIDATES if c != a], rng=rng)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
         try:
             busy.bind(PortPlan(a).vehicle_gcs_local(3))
