@@ -44,7 +44,10 @@ LANDING_TIMEOUT_S = 30.0
 START_RETRY_S = 60.0  # arming and formation start: retries of TEMPORARILY_REJECTED
 TICK_TIMEOUT_S = 30.0
 SETTLED_TICK = 100
-"""Real time: a vehicle joins the mission once its state shows this tick."""  # lockstep: longest wait for every vehicle to step one tick
+"""Real time: a vehicle counts as settled once its clock has run this many
+ticks (1 s) since the world (scenario, meshes) was published to it: parsing the
+formation data is a CPU burst of a few ms in every vehicle at once, and the
+fleet's clocks must have caught up before the mission clock starts."""
 
 
 def freeze_startup_heap() -> None:
@@ -128,6 +131,8 @@ class GroundStation:
         self.rejected = 0
         self.mission_t0: float | None = None
         """Real time: CLOCK_MONOTONIC at mission time 0 (None in lockstep)."""
+        self.world_ticks: dict[int, int] = {}
+        """Each vehicle's last state tick when the world was first published."""
         self.speed = 1.0
         self._next_leader_s = 0.0
         self.leader_period_s = 0.02  # 50 Hz
@@ -379,11 +384,14 @@ class GroundStation:
             self.mission_t0 = self.clock()
             self.wall_t0 = time.monotonic()
 
-        # a vehicle counts once its loop has run a second (tick 100): the last
-        # ones to start are otherwise still in their slow first ticks (cold code
-        # paths) when the mission clock starts
+        # a vehicle counts once its loop has run a second (SETTLED_TICK ticks)
+        # since the world was published: the last ones to start are otherwise
+        # still in their slow first ticks (cold code paths), and every vehicle
+        # is catching up after parsing the formation data
         self._start_fleet(
-            lambda v: max(self.states.get(v, ()), default=0) >= SETTLED_TICK,
+            lambda v: (
+                max(self.states.get(v, ()), default=0) >= self.world_ticks.get(v, 0) + SETTLED_TICK
+            ),
             before_commands=start_clock,
         )
         self.log(
@@ -474,10 +482,14 @@ class GroundStation:
         self._wait(
             lambda: all(v in self.hub.vehicles for v in range(1, n + 1)), 60.0, "vehicle heartbeats"
         )
+        # the world first, while the fleet settles: every vehicle parses the
+        # formation data at once (a CPU burst), which must be over, and the
+        # vehicles' clocks caught up, before a real-time mission clock starts
+        self.publish_world()
+        self.world_ticks = {v: max(self.states.get(v, ()), default=0) for v in range(1, n + 1)}
         self._wait(
             lambda: all(has_state(v) for v in range(1, n + 1)), 60.0, "vehicle states on zenoh"
         )
-        self.publish_world()
         # the formation data (scenario, meshes) must reach every vehicle first (a
         # vehicle refuses to arm until it has it); a vehicle on a loaded machine
         # may take a while, so the start is patient

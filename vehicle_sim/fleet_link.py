@@ -62,6 +62,9 @@ class FleetLink:
         self.ticks: list[payloads.ClockTick] = []
         self._last_config: bytes | None = None
         """The last accepted scenario config, as received."""
+        self._last_poses: bytes | None = None
+        self._mesh_bytes: dict[str, bytes] = {}
+        """The last accepted poses and each obstacle's mesh, as received."""
         # real time: the owner polls once a tick and never waits on the mailbox
         self.mailbox = Mailbox(session, impairment, wake_pipe=lockstep)
         clock_keys = (
@@ -113,9 +116,14 @@ class FleetLink:
     def _take(self, tag: str, arrived_mono_s: float, data: bytes) -> None:
         # the ground station republishes the world while it waits for the fleet:
         # the same scenario, mesh or poses again change nothing, and re-parsing
-        # the scenario or rebuilding a mesh's BVH in every vehicle at once would
-        # stall the whole fleet's clocks
+        # the scenario (about 5 ms for 24 vehicles) or decoding a mesh again in
+        # every vehicle at once would stall the whole fleet's clocks, so a
+        # repeat is recognised by its bytes before anything is decoded
         if tag == "config" and data == self._last_config:
+            return
+        if tag == "poses" and data == self._last_poses:
+            return
+        if tag == "mesh" and data in self._mesh_bytes.values():
             return
         if tag == "leader":
             ls = payloads.decode(data, payloads.LeaderState)
@@ -148,11 +156,13 @@ class FleetLink:
             self._subscribe_neighbours(scn)
         elif tag == "mesh":
             mesh = payloads.decode(data, payloads.ObstacleMesh)
+            self._mesh_bytes[mesh.name] = data
             if self.meshes.get(mesh.name) != mesh:
                 self.meshes[mesh.name] = mesh
                 self._obstacles = None
         elif tag == "poses":
             poses = payloads.decode(data, payloads.ObstaclePoses)
+            self._last_poses = data
             if poses != self.poses:
                 self.poses = poses
                 self._obstacles = None
