@@ -193,6 +193,34 @@ def test_prearm_bit_says_whether_arming_would_be_accepted_and_battery_bit_its_he
     assert not health(ap, ground, critical) & m.MAV_SYS_STATUS_SENSOR_BATTERY
 
 
+def _phase(period: int) -> int:  # a vehicle's spread: 0 for fast streams, even otherwise
+    return 0 if period <= 5 else 2 * (7 * 37 % (period // 2))
+
+
+@pytest.mark.parametrize(
+    "every",
+    [
+        {n: max(1, round(s / 0.01)) for n, s in telemetry.GCS_LINK_INTERVALS_S.items() if s > 0},
+        {n: max(1, round(s / 0.01)) for n, s in telemetry.DEFAULT_INTERVALS_S.items() if s > 0},
+        {"HEARTBEAT": 100, "ATTITUDE": 0, "LOCAL_POSITION_NED": 3, "SYS_STATUS": 7},
+    ],
+)
+def test_due_table_lists_exactly_the_streams_due_at_each_tick(every):
+    table = telemetry.due_table(every, _phase)
+    assert table is not None
+    for tick in range(3 * len(table) + 1):
+        direct = [n for n, k in every.items() if k and (tick + _phase(k)) % k == 0]
+        assert table[tick % len(table)] == direct
+    off = {n for n, k in every.items() if not k}
+    assert not any(off & set(due) for due in table)  # a stream switched off is never due
+
+
+def test_due_table_declines_periods_whose_common_span_is_too_long():
+    every = {"A": 997, "B": 991, "C": 983}  # primes: a span of about a billion ticks
+    assert telemetry.due_table(every, _phase) is None
+    assert telemetry.due_table({}, _phase) == [[]]
+
+
 def test_statustext_packs_severity_and_text():
     st = _roundtrip(telemetry.statustext(events.Event(events.Severity.WARNING, "Battery low")))
     assert (st.severity, st.text) == (m.MAV_SEVERITY_WARNING, "Battery low")

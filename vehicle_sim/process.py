@@ -157,6 +157,9 @@ class VehicleProcess(ClockLoops):
         self.param_server = ParamServer(self.params, self.ap_params)
         self._phases: dict[int, int] = {}
         """Period [ticks] -> this vehicle's phase in it (see _phase)."""
+        self._due_tables: list[list[list[str]] | None] = [None, None]
+        """Per link: the streams due at each tick of one common period of the
+        link's streams (see _due); None: rebuilt at the next tick."""
         self._in_nbrs: tuple[object, list[tuple[int, float]]] = (None, [])
         """(scenario, its topology's in-neighbours of this vehicle)."""
         self._others: tuple[object, list[tuple[float, float, float]]] = (None, [])
@@ -226,6 +229,19 @@ class VehicleProcess(ClockLoops):
             phase = 0 if period_ticks <= 5 else 2 * (self.vid * 37 % (period_ticks // 2))
             self._phases[period_ticks] = phase
         return phase
+
+    def _due(self, index: int) -> list[str]:
+        """The streams due on link `index` at this tick, in stream order, from
+        the link's table (telemetry.due_table), rebuilt when a rate changes,
+        instead of testing every stream of both links at every tick."""
+        every = self.every[index]
+        table = self._due_tables[index]
+        if table is None:
+            table = telemetry.due_table(every, self._phase)
+            if table is None:  # an unusual set of periods: stream by stream
+                return [n for n, k in every.items() if k and (self.tick + self._phase(k)) % k == 0]
+            self._due_tables[index] = table
+        return list(table[self.tick % len(table)])
 
     def _ticks(self, interval_s: float) -> int:
         """Period in ticks; 0 (not streamed) for an interval of 0 or less."""
@@ -308,6 +324,7 @@ class VehicleProcess(ClockLoops):
     def _set_interval(self, index: int, name: str, interval_us: float) -> None:
         """SET_MESSAGE_INTERVAL on one link (PX4 sets rates per MAVLink instance)."""
         every = self.every[index]
+        self._due_tables[index] = None
         if interval_us == 0:
             every[name] = self._ticks(self.defaults_s[index][name])
         elif interval_us < 0:
@@ -444,7 +461,7 @@ class VehicleProcess(ClockLoops):
         built: dict[str, Any] = {}
         for index, link in enumerate(self.links):
             every, once = self.every[index], self.pending_once[index]
-            due = [n for n, k in every.items() if k and (self.tick + self._phase(k)) % k == 0]
+            due = self._due(index)
             if not self.client_heard[index]:
                 due = [n for n in due if n == "HEARTBEAT"]
             due += sorted(once - set(due))

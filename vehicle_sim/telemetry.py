@@ -22,6 +22,7 @@ STATUSTEXT carries vehicle_sim.events.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -329,6 +330,26 @@ def build(
     if name == "HOME_POSITION":
         return home_position(ctx, ap.home_enu_m)
     return None
+
+
+DUE_TABLE_MAX_TICKS = 12_000
+"""Longest common period of a link's streams kept as a table (2 minutes of ticks)."""
+
+
+def due_table(every: dict[str, int], phase: Callable[[int], int]) -> list[list[str]] | None:
+    """For each tick t of one common period of the streams (the least common
+    multiple of their periods in ticks), the streams due then, in `every`'s
+    order: stream n of period k > 0 is due when (t + phase(k)) % k == 0. None
+    when that span is over DUE_TABLE_MAX_TICKS (unusual periods: test each
+    stream at each tick instead)."""
+    periods = [k for k in every.values() if k > 0]
+    span = math.lcm(*periods) if periods else 1
+    if span > DUE_TABLE_MAX_TICKS:
+        return None
+    phases = {k: phase(k) for k in set(periods)}
+    return [
+        [n for n, k in every.items() if k > 0 and (t + phases[k]) % k == 0] for t in range(span)
+    ]
 
 
 MESSAGE_IDS: dict[int, str] = {
