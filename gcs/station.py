@@ -454,6 +454,11 @@ class GroundStation:
                 (r.get("LAG_MAX", math.nan) for r in vals), default=math.nan
             )
             metrics["real_time_factor"] = self.scenario.duration_s / self.realtime_wall_s
+            # each vehicle process's CPU share over the mission (every thread),
+            # without start-up and landing: what a larger fleet would need per vehicle
+            cpu = [r["CPU_PCT"] for r in vals if math.isfinite(r.get("CPU_PCT", math.nan))]
+            metrics["vehicle_cpu_mean_pct"] = sum(cpu) / len(cpu) if cpu else math.nan
+            metrics["vehicle_cpu_max_pct"] = max(cpu, default=math.nan)
         metrics["bad_mavlink_datagrams"] = self.hub.bad_datagrams
         metrics["lost_vehicles"] = {str(v): t for v, t in sorted(self.lost.items())}
         metrics["landed"] = getattr(self, "landed", None)

@@ -182,7 +182,8 @@ def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str,
     else:
         con.print(
             f"Largest swarm that holds real time: {best['vehicles']:.0f} vehicles, "
-            f"CPU {best['cpu_per_vehicle_pct']:.1f} % of a core per vehicle, leader latency "
+            f"CPU {best['cpu_per_vehicle_pct']:.1f} % of a core per vehicle "
+            f"({best['mission_cpu_per_vehicle_pct']:.1f} % during the mission), leader latency "
             f"p50 {best['p50_ms']:.1f} ms / p99 {best['p99_ms']:.1f} ms."
         )
     web = bench_web(32, 100 if quick else 200, console=con)
@@ -263,6 +264,7 @@ def bench_realtime_scaling(
         "leader p50 ms",
         "leader p99 ms",
         "CPU/vehicle %",
+        "mission CPU/vehicle %",
         "holds",
     ):
         table.add_column(col, justify="right")
@@ -309,6 +311,7 @@ def bench_realtime_scaling(
             "p50_ms": m["leader_latency_p50_ms"],
             "p99_ms": m["leader_latency_p99_ms"],
             "cpu_per_vehicle_pct": 100.0 * cpu_s / wall / n,
+            "mission_cpu_per_vehicle_pct": m.get("vehicle_cpu_mean_pct", math.nan),
         }
         row["holds"] = float(row["rtf"] >= 0.99 and row["lag_ms"] <= 50.0)
         rows.append(row)
@@ -319,14 +322,20 @@ def bench_realtime_scaling(
             f"{row['p50_ms']:.1f}",
             f"{row['p99_ms']:.1f}",
             f"{row['cpu_per_vehicle_pct']:.1f}",
+            f"{row['mission_cpu_per_vehicle_pct']:.1f}",
             "yes" if row["holds"] else "no",
         )
         con.print(
             f"{n} vehicles: RTF {row['rtf']:.3f}, worst lag {row['lag_ms']:.0f} ms, "
-            f"CPU/vehicle {row['cpu_per_vehicle_pct']:.1f} %"
+            f"CPU/vehicle {row['cpu_per_vehicle_pct']:.1f} % "
+            f"(mission {row['mission_cpu_per_vehicle_pct']:.1f} %)"
         )
     con.print(table)
-    con.print("CPU per vehicle includes start-up, landing and the ground station's share.")
+    con.print(
+        "CPU/vehicle: the launch's whole CPU (start-up, landing, the ground station's "
+        "share) per vehicle; mission CPU/vehicle: each vehicle process's own, over the "
+        "mission, as it reports it (mean)."
+    )
     return rows
 
 

@@ -288,6 +288,11 @@ def _print_gcs_results(out: Path, m: dict[str, Any], clock: str) -> None:
             f"(worst vehicle); worst vehicle clock lag {m['max_clock_lag_ms']:.1f} ms",
             flush=True,
         )
+        print(
+            f"gcs: CPU per vehicle process over the mission {m['vehicle_cpu_mean_pct']:.1f} % "
+            f"of a core (mean), {m['vehicle_cpu_max_pct']:.1f} % (max)",
+            flush=True,
+        )
 
 
 @contextlib.contextmanager

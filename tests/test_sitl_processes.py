@@ -262,9 +262,14 @@ def test_realtime_launch_holds_the_formation_and_reports_its_timing(tmp_path):
         "leader_latency_p50_ms",
         "leader_latency_p99_ms",
         "max_clock_lag_ms",
+        "vehicle_cpu_mean_pct",
+        "vehicle_cpu_max_pct",
     ):
         assert isinstance(m[key], float) and math.isfinite(m[key]) and m[key] >= 0.0, key
     assert m["leader_latency_p50_ms"] <= m["leader_latency_p99_ms"]
+    # a vehicle process that flies spends CPU, and cannot spend more than the machine has
+    assert 0.0 < m["vehicle_cpu_mean_pct"] <= m["vehicle_cpu_max_pct"] <= 100.0 * os.cpu_count()
+    assert "CPU per vehicle process over the mission" in proc.stdout
     # the formation holds: assembled, no contact, separation kept, bounded tracking error
     assert m["collisions"] == 0 and m["min_separation_m"] > 0.7
     assert math.isfinite(m["assembled_time_s"]) and m["max_tracking_error_m"] < 1.5

@@ -83,6 +83,7 @@ class ClockLoops:
         leader_latency_ms: collections.deque[float]
         max_lag_s: float
         max_lag_at_s: float
+        mission_cpu_start: tuple[float, float] | None
         _others: tuple[object, list[tuple[float, float, float]]]
 
         @property
@@ -189,6 +190,8 @@ class ClockLoops:
                     lag_s = target - self.t_s - dt
                     if lag_s > self.max_lag_s:
                         self.max_lag_s, self.max_lag_at_s = lag_s, self.t_s
+                    if self.mission_cpu_start is None:
+                        self.mission_cpu_start = (time.process_time(), self.clock())
                 if n == 0:  # what arrived since the last wake-up, once per wake-up
                     self.handle_mavlink()
                     if self.fleet_link is not None:
@@ -294,7 +297,9 @@ class ClockLoops:
         return self._inputs(leader, self._others[1], agents)
 
     def realtime_report(self) -> Any:
-        """Leader latency (p50, p99) and worst clock lag, as NAMED_VALUE_FLOATs."""
+        """Leader latency (p50, p99), worst clock lag and the process's CPU share
+        since the mission started (percent of one core, every thread; NaN
+        before), as NAMED_VALUE_FLOATs."""
         t_ms = round(self.t_s * 1000.0)
         if self.leader_latency_ms:  # numpy: sorting 20,000 floats in Python took ~3 ms
             lat = np.fromiter(self.leader_latency_ms, float, len(self.leader_latency_ms))
@@ -305,7 +310,17 @@ class ClockLoops:
             m.MAVLink_named_value_float_message(t_ms, b"LDR_P50", p50),
             m.MAVLink_named_value_float_message(t_ms, b"LDR_P99", p99),
             m.MAVLink_named_value_float_message(t_ms, b"LAG_MAX", self.max_lag_s * 1000.0),
+            m.MAVLink_named_value_float_message(t_ms, b"CPU_PCT", self._mission_cpu_pct()),
         ]
+
+    def _mission_cpu_pct(self) -> float:
+        start = self.mission_cpu_start
+        if start is None:
+            return math.nan
+        wall_s = self.clock() - start[1]
+        if wall_s < 0.5:  # too short a window to say
+            return math.nan
+        return 100.0 * (time.process_time() - start[0]) / wall_s
 
 
 def _freeze_startup_heap() -> None:

@@ -171,6 +171,8 @@ class VehicleProcess(ClockLoops):
         self.max_lag_s = 0.0
         self.max_lag_at_s = 0.0
         """Vehicle time of the worst clock lag (real time), for the stop line."""
+        self.mission_cpu_start: tuple[float, float] | None = None
+        """Real time: (process CPU time, wall clock) at the first mission tick."""
         self.flags_since_sample = 0
         self.session: Any = None
         self.fleet_link: FleetLink | None = None
