@@ -176,3 +176,38 @@ def child_process(args: list[str], log: Path) -> Iterator[subprocess.Popen[bytes
             yield proc
         finally:
             stop_process(proc)
+
+
+def launch_cmd(scenario: Path, out: Path, *args: str) -> list[str]:
+    """`swarm-sitl launch SCENARIO --out OUT ARGS...` as this repository runs it."""
+    return [*CLI, "launch", str(scenario), "--out", str(out), *args]
+
+
+def run_launch(
+    scenario: Path, out: Path, *args: str, timeout_s: float = 600.0
+) -> subprocess.CompletedProcess[str]:
+    """A launch run to its end; it must exit 0 (the output's tail otherwise)."""
+    proc = subprocess.run(
+        launch_cmd(scenario, out, *args),
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+    )
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    return proc
+
+
+def start_launch(
+    scenario: Path, out: Path, *args: str, new_session: bool = False
+) -> subprocess.Popen[str]:
+    """A launch running in the background, its output (stdout and stderr) on
+    `stdout` as text lines; `new_session`: in a session of its own."""
+    return subprocess.Popen(
+        launch_cmd(scenario, out, *args),
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=new_session,
+    )

@@ -16,7 +16,7 @@ import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
-from sitl import CLI, ROOT, pid_of, short_paper_dynamic
+from sitl import CLI, ROOT, pid_of, short_paper_dynamic, start_launch
 
 from protocol.mavlink import px4_custom_mode
 from protocol.ports import PortPlan, free_port_offset
@@ -56,23 +56,8 @@ def test_a_killed_vehicle_is_marked_lost_and_the_others_fly_on(tmp_path: Path) -
     scn_path = short_paper_dynamic(tmp_path, 40.0)
     offset = free_port_offset(4)
     out = tmp_path / "out"
-    launch = subprocess.Popen(
-        [
-            *CLI,
-            "launch",
-            str(scn_path),
-            "--clock",
-            "realtime",
-            "--out",
-            str(out),
-            "--port-offset",
-            str(offset),
-            "--no-web",
-        ],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
+    launch = start_launch(
+        scn_path, out, "--clock", "realtime", "--port-offset", str(offset), "--no-web"
     )
     lines = Lines(launch)
     try:

@@ -17,7 +17,6 @@ import math
 import os
 import random
 import socket
-import subprocess
 import threading
 import time
 from pathlib import Path
@@ -27,7 +26,7 @@ import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
-from sitl import CLI, ROOT, pid_of, short_paper_dynamic
+from sitl import pid_of, short_paper_dynamic, start_launch
 
 from protocol import keys
 from protocol.mavlink import mavlink2
@@ -127,23 +126,8 @@ def test_a_flying_vehicle_shrugs_off_100k_bad_datagrams_and_zenoh_garbage(tmp_pa
     listener = mavutil.mavlink_connection(
         f"udpin:127.0.0.1:{plan.vehicle_api_remote(1)[1]}", source_system=201
     )
-    launch = subprocess.Popen(
-        [
-            *CLI,
-            "launch",
-            str(scn_path),
-            "--clock",
-            "lockstep",
-            "--out",
-            str(out),
-            "--port-offset",
-            str(offset),
-            "--no-web",
-        ],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
+    launch = start_launch(
+        scn_path, out, "--clock", "lockstep", "--port-offset", str(offset), "--no-web"
     )
     report: dict[str, object] = {}
     try:

@@ -26,7 +26,7 @@ import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
-from sitl import CLI, ROOT, short_paper_dynamic
+from sitl import CLI, ROOT, run_launch, short_paper_dynamic
 
 from protocol.ports import PortPlan, free_port_offset
 from vehicle_sim.scenario import load_scenario
@@ -94,16 +94,9 @@ def test_the_formation_flies_paper_dynamic_at_20_percent_loss(tmp_path: Path) ->
     n_obstacles = len(load_scenario(str(scn_path)).obstacles)
     out = tmp_path / "lossy"
     offset = free_port_offset(4)
-    args = ["--clock", "realtime", "--out", str(out), "--port-offset", str(offset), "--no-web"]
+    args = ["--clock", "realtime", "--port-offset", str(offset), "--no-web"]
     args += ["--link-loss", "0.2", "--link-delay-ms", "20", "--link-seed", "1"]
-    proc = subprocess.run(
-        [*CLI, "launch", str(scn_path), *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    run_launch(scn_path, out, *args)
     m = json.loads((out / "metrics.json").read_text())
     drops = []
     for vid in range(1, 5):

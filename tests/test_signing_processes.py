@@ -36,14 +36,13 @@ import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
+from sitl import CLI, ROOT, run_launch
 
 from protocol.mavlink import new_parser, parse_datagram
 from protocol.ports import PortPlan, free_port_offset
 from protocol.signing import SignedParser, key_from_passphrase, load_key, write_key
 from swarm_sitl.bench import fleet_scenario_text
 
-ROOT = Path(__file__).resolve().parents[1]
-CLI = [sys.executable, "-m", "swarm_sitl.cli"]
 m = mavutil.mavlink
 ARM = m.MAV_CMD_COMPONENT_ARM_DISARM
 ARMED = m.MAV_MODE_FLAG_SAFETY_ARMED
@@ -384,14 +383,7 @@ def test_a_lockstep_launch_with_a_signing_key_flies_signed_end_to_end(tmp_path: 
     out = tmp_path / "run"
     offset = free_port_offset(2)
     args = ["--port-offset", str(offset), "--no-web", "--signing-key", str(key_file)]
-    proc = subprocess.run(
-        [*CLI, "launch", str(scn), "--clock", "lockstep", "--out", str(out), *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    proc = run_launch(scn, out, "--clock", "lockstep", *args)
     assert "MAVLink 2 signing" in proc.stdout  # the ground station says it signs
     metrics = json.loads((out / "metrics.json").read_text())
     # the hub had the key and refused nothing: every vehicle message was signed

@@ -16,7 +16,7 @@ import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
-from sitl import CLI, ROOT, short_paper_dynamic
+from sitl import CLI, ROOT, run_launch, short_paper_dynamic, start_launch
 
 from protocol.ports import PortPlan, free_port_offset
 from vehicle_sim.scenario import load_scenario
@@ -78,25 +78,7 @@ def test_vehicle_alone_is_seen_armed_and_taken_off_by_plain_pymavlink():
 
 def _launch(scn_path: Path, out: Path, clock: str = "lockstep") -> subprocess.CompletedProcess[str]:
     offset = free_port_offset(4)
-    proc = subprocess.run(
-        [
-            *CLI,
-            "launch",
-            str(scn_path),
-            "--clock",
-            clock,
-            "--out",
-            str(out),
-            "--port-offset",
-            str(offset),
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
-    return proc
+    return run_launch(scn_path, out, "--clock", clock, "--port-offset", str(offset), timeout_s=300)
 
 
 @pytest.mark.slow
@@ -167,22 +149,7 @@ def test_killing_the_launcher_leaves_no_child_process(tmp_path, signum):
     scn_path = short_paper_dynamic(tmp_path, 100.0)
     offset = free_port_offset(4)
     marker = f"--port-offset {offset} "
-    proc = subprocess.Popen(
-        [
-            *CLI,
-            "launch",
-            str(scn_path),
-            "--out",
-            str(tmp_path / "run"),
-            "--port-offset",
-            str(offset),
-        ],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        start_new_session=True,
-    )
+    proc = start_launch(scn_path, tmp_path / "run", "--port-offset", str(offset), new_session=True)
     deadline = time.monotonic() + 60
     while len(_processes_with(marker)) < 5 and time.monotonic() < deadline:  # gcs + 4 vehicles
         time.sleep(0.2)
