@@ -29,6 +29,7 @@ from typing import Any, Protocol
 import numpy as np
 import zenoh
 
+from gcs import host
 from gcs.commands import PendingCommand
 from gcs.mav_hub import MavHub
 from gcs.recorder import TelemetryRecorder
@@ -131,6 +132,9 @@ class GroundStation:
         self.rejected = 0
         self.mission_t0: float | None = None
         """Real time: CLOCK_MONOTONIC at mission time 0 (None in lockstep)."""
+        self.host_ticks0: tuple[int, int] | None = None
+        self.host_idle: float | None = None
+        """Real time: the host's idle CPU share over the mission (gcs.host)."""
         self.world_ticks: dict[int, int] = {}
         """Each vehicle's last state tick when the world was first published."""
         self.speed = 1.0
@@ -383,6 +387,7 @@ class GroundStation:
         def start_clock() -> None:
             self.mission_t0 = self.clock()
             self.wall_t0 = time.monotonic()
+            self.host_ticks0 = host.cpu_ticks()
 
         # a vehicle counts once its loop has run a second (SETTLED_TICK ticks)
         # since the world was published: the last ones to start are otherwise
@@ -415,6 +420,7 @@ class GroundStation:
                 next_progress += 1.0
         self.recorded_until_ms = round(scn.duration_s * 1000.0)
         self.realtime_wall_s = time.monotonic() - self.wall_t0
+        self.host_idle = host.idle_fraction(self.host_ticks0, host.cpu_ticks())
         self._land_all()
         deadline = self.clock() + LANDING_TIMEOUT_S / speed
         while bool(self._armed()) and self.clock() < deadline:
@@ -459,6 +465,8 @@ class GroundStation:
             cpu = [r["CPU_PCT"] for r in vals if math.isfinite(r.get("CPU_PCT", math.nan))]
             metrics["vehicle_cpu_mean_pct"] = sum(cpu) / len(cpu) if cpu else math.nan
             metrics["vehicle_cpu_max_pct"] = max(cpu, default=math.nan)
+            # how much CPU the whole host had left over the mission (None off Linux)
+            metrics["host_cpu_idle_fraction"] = self.host_idle
         metrics["bad_mavlink_datagrams"] = self.hub.bad_datagrams
         metrics["lost_vehicles"] = {str(v): t for v, t in sorted(self.lost.items())}
         metrics["landed"] = getattr(self, "landed", None)

@@ -265,6 +265,7 @@ def bench_realtime_scaling(
         "leader p99 ms",
         "CPU/vehicle %",
         "mission CPU/vehicle %",
+        "host idle %",
         "holds",
     ):
         table.add_column(col, justify="right")
@@ -312,6 +313,11 @@ def bench_realtime_scaling(
             "p99_ms": m["leader_latency_p99_ms"],
             "cpu_per_vehicle_pct": 100.0 * cpu_s / wall / n,
             "mission_cpu_per_vehicle_pct": m.get("vehicle_cpu_mean_pct", math.nan),
+            "host_idle_pct": (
+                math.nan
+                if m.get("host_cpu_idle_fraction") is None
+                else 100.0 * m["host_cpu_idle_fraction"]
+            ),
         }
         row["holds"] = float(row["rtf"] >= 0.99 and row["lag_ms"] <= 50.0)
         rows.append(row)
@@ -323,6 +329,7 @@ def bench_realtime_scaling(
             f"{row['p99_ms']:.1f}",
             f"{row['cpu_per_vehicle_pct']:.1f}",
             f"{row['mission_cpu_per_vehicle_pct']:.1f}",
+            f"{row['host_idle_pct']:.0f}",
             "yes" if row["holds"] else "no",
         )
         con.print(
@@ -334,7 +341,8 @@ def bench_realtime_scaling(
     con.print(
         "CPU/vehicle: the launch's whole CPU (start-up, landing, the ground station's "
         "share) per vehicle; mission CPU/vehicle: each vehicle process's own, over the "
-        "mission, as it reports it (mean)."
+        "mission, as it reports it (mean); host idle: the whole machine's idle CPU "
+        "share over the mission."
     )
     return rows
 

@@ -290,7 +290,12 @@ def _print_gcs_results(out: Path, m: dict[str, Any], clock: str) -> None:
         )
         print(
             f"gcs: CPU per vehicle process over the mission {m['vehicle_cpu_mean_pct']:.1f} % "
-            f"of a core (mean), {m['vehicle_cpu_max_pct']:.1f} % (max)",
+            f"of a core (mean), {m['vehicle_cpu_max_pct']:.1f} % (max)"
+            + (
+                f"; the host {100.0 * m['host_cpu_idle_fraction']:.0f} % idle"
+                if m.get("host_cpu_idle_fraction") is not None
+                else ""
+            ),
             flush=True,
         )
 

@@ -237,6 +237,7 @@ def test_realtime_launch_holds_the_formation_and_reports_its_timing(tmp_path):
     # a vehicle process that flies spends CPU, and cannot spend more than the machine has
     assert 0.0 < m["vehicle_cpu_mean_pct"] <= m["vehicle_cpu_max_pct"] <= 100.0 * os.cpu_count()
     assert "CPU per vehicle process over the mission" in proc.stdout
+    assert 0.0 <= m["host_cpu_idle_fraction"] <= 1.0  # Linux: read from /proc/stat
     # the formation holds: assembled, no contact, separation kept, bounded tracking error
     assert m["collisions"] == 0 and m["min_separation_m"] > 0.7
     assert math.isfinite(m["assembled_time_s"]) and m["max_tracking_error_m"] < 1.5
