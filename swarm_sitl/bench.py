@@ -257,15 +257,15 @@ def bench_realtime_scaling(
     con = console or Console()
     rows = []
     table = Table(title=f"real-time launches, {duration_s:.0f} s each")
-    for col in (
+    for col in (  # short headers: nine columns in an 80-column terminal
         "vehicles",
         "RTF",
-        "worst lag ms",
-        "leader p50 ms",
-        "leader p99 ms",
-        "CPU/vehicle %",
-        "mission CPU/vehicle %",
-        "host idle %",
+        "lag ms",
+        "p50 ms",
+        "p99 ms",
+        "CPU %",
+        "flying %",
+        "idle %",
         "holds",
     ):
         table.add_column(col, justify="right")
@@ -339,10 +339,11 @@ def bench_realtime_scaling(
         )
     con.print(table)
     con.print(
-        "CPU/vehicle: the launch's whole CPU (start-up, landing, the ground station's "
-        "share) per vehicle; mission CPU/vehicle: each vehicle process's own, over the "
-        "mission, as it reports it (mean); host idle: the whole machine's idle CPU "
-        "share over the mission."
+        "lag: the worst vehicle clock lag; p50/p99: leader-to-vehicle zenoh latency "
+        "(worst vehicle); CPU: the launch's whole CPU (start-up, landing, the ground "
+        "station's share) per vehicle, % of a core; flying: each vehicle process's "
+        "own over the mission, as it reports it (mean); idle: the whole machine's "
+        "idle CPU share over the mission."
     )
     return rows
 
