@@ -53,14 +53,14 @@ feels; the simulated clock and every rate are unchanged, a tick runs at most
 REALTIME_STATE_TICKS = 4
 """Real time: a vehicle publishes its state every this many control ticks
 (25 Hz). Its neighbours bring each state to their own time (a state is a
-stamped linear motion sample), so 40 ms between samples puts an agent at
-most 4 mm off its extrapolated line (a t^2 / 2 at the formation law's 5 m/s^2
-limit); what
-the rate buys is the fleet's zenoh traffic: every state is one wake-up of the
-router, of the ground station and of each out-neighbour. At 24 vehicles, 25 Hz
-instead of 50 Hz left the machine 10 to 17 % idle instead of 3 to 5 %, with
-worst clock lags of 40 and 119 ms instead of 223 and 787 ms (two runs each,
-interleaved). Lockstep publishes every tick (its state is the tick report)."""
+stamped linear motion sample), so 40 ms between samples puts an agent at most
+4 mm off its extrapolated line (a t^2 / 2 at the formation law's 5 m/s^2
+limit). What the rate saves is the fleet's zenoh traffic: every state is one
+wake-up of the router, of the ground station and of each out-neighbour. At 24
+vehicles, 25 Hz instead of 50 Hz left the machine 10 to 17 % idle instead of 3
+to 5 %, with worst clock lags of 40 and 119 ms instead of 223 and 787 ms (two
+runs each, interleaved). Lockstep publishes every tick (its state is the tick
+report)."""
 
 
 class ClockLoops:
