@@ -424,9 +424,11 @@ def test_replay_slider_shows_the_recorded_positions(tmp_path: Path) -> None:
             page.wait_for_selector("canvas", timeout=120_000)
             root = page.locator(".mantine-Slider-root").first
             root.wait_for(timeout=120_000)
-            box = root.bounding_box()
-            assert box is not None
-            page.mouse.click(box["x"] + 0.6 * box["width"], box["y"] + box["height"] / 2)
+
+            def click_slider() -> None:
+                box = root.bounding_box()
+                assert box is not None
+                page.mouse.click(box["x"] + 0.6 * box["width"], box["y"] + box["height"] / 2)
 
             def moved_and_drawn() -> tuple[float, ViserState] | None:
                 st = ViserState(url)
@@ -437,7 +439,18 @@ def test_replay_slider_shows_the_recorded_positions(tmp_path: Path) -> None:
                 k = _expected_index(t_rec, t)
                 return (t, st) if np.abs(pos - pos_rec[k]).max() < 1e-4 else None
 
-            t, state = _wait_until(moved_and_drawn, 60, "the slider's time drawn")
+            # a click can be lost on a loaded machine (a CI run once saw the time
+            # never move in 60 s after a single click; the page may still have
+            # been laying out): click the same spot again until the time moves,
+            # within the same minute
+            found = None
+            deadline = time.monotonic() + 60.0
+            while found is None and time.monotonic() < deadline:
+                click_slider()
+                with contextlib.suppress(AssertionError):
+                    found = _wait_until(moved_and_drawn, 10, "the slider's time drawn")
+            assert found is not None, "timed out after 60 s waiting for the slider's time drawn"
+            t, state = found
             browser.close()
         k = _expected_index(t_rec, t)
         assert 4.0 < t < 10.0  # 60 % of the 12 s run
