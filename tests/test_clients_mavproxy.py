@@ -23,20 +23,14 @@ this module fails at import, it is never skipped.
 
 from __future__ import annotations
 
-import os
-import queue
-import re
 import subprocess
-import sys
-import threading
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import MAVProxy  # noqa: F401  (the client under test must be installed: fail, not skip)
 import pytest
-from sitl import CLI, Listener, child_process, stop_process
+from mavproxy_client import MavProxy, mavproxy
+from sitl import CLI, Listener, child_process
 
 from protocol.mavlink import mavlink2, px4_custom_mode
 from protocol.ports import PortPlan, free_port_offset
@@ -47,104 +41,6 @@ m = mavlink2
 STARTUP_S = 90.0  # a vehicle process imports numpy/scipy/trimesh: slow on a loaded VM
 STEP_S = 60.0  # any one flight phase (the slowest, landing from 3.5 m, takes ~8 s)
 ARMED = m.MAV_MODE_FLAG_SAFETY_ARMED
-
-
-class MavProxy:
-    """MAVProxy as a child process: commands go to its stdin, its output is read
-    line by line by a thread (kept in `lines`, and in `log`)."""
-
-    def __init__(self, master: str, state_dir: Path) -> None:
-        self.state_dir = state_dir
-        self.lines: list[str] = []
-        self.after = 0
-        self.ended_on_eof = False
-        self._q: queue.Queue[str] = queue.Queue()
-        args = [
-            sys.executable,
-            "-m",
-            "MAVProxy.mavproxy",
-            f"--master={master}",
-            f"--state-basedir={state_dir}",
-            "--default-modules=",  # no console, map or other GUI module
-            "--load-module=param,mode,arm,cmdlong,misc",
-        ]
-        env = {**os.environ, "PYTHONUNBUFFERED": "1"}  # lines as they are printed
-        self.proc = subprocess.Popen(
-            args,
-            cwd=state_dir,  # its state files land here
-            env=env,
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-        )
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self._q.put(line.rstrip("\n"))
-
-    def _pull(self, timeout_s: float) -> None:
-        try:
-            self.lines.append(self._q.get(timeout=timeout_s))
-        except queue.Empty:
-            return
-        while not self._q.empty():
-            self.lines.append(self._q.get_nowait())
-
-    def mark(self) -> int:
-        """A cursor: `expect` after it sees only what came later."""
-        self._pull(0.0)
-        return len(self.lines)
-
-    def send(self, command: str) -> int:
-        at = self.mark()
-        assert self.proc.stdin is not None and self.proc.poll() is None, "MAVProxy exited"
-        self.proc.stdin.write(command + "\n")
-        self.proc.stdin.flush()
-        return at
-
-    def expect(self, pattern: str, since: int, timeout_s: float) -> re.Match[str]:
-        """The first output line after cursor `since` matching `pattern`; the cursor
-        just past it is left in `after` (to expect what must come later)."""
-        rx = re.compile(pattern)
-        deadline = time.monotonic() + timeout_s
-        start = since
-        while True:
-            for i in range(start, len(self.lines)):
-                found = rx.search(self.lines[i])
-                if found:
-                    self.after = i + 1
-                    return found
-            start = max(start, len(self.lines))
-            if time.monotonic() > deadline:
-                tail = "\n".join(self.lines[-40:])
-                raise AssertionError(f"MAVProxy printed no {pattern!r} in {timeout_s} s:\n{tail}")
-            self._pull(0.1)
-
-    def close(self) -> None:
-        """End of input: MAVProxy exits on EOF (`ended_on_eof`); stopped if it does not."""
-        try:
-            if self.proc.stdin is not None and self.proc.poll() is None:
-                self.proc.stdin.close()
-            self.proc.wait(timeout=20)
-            self.ended_on_eof = True
-        except (OSError, subprocess.TimeoutExpired):
-            pass
-        stop_process(self.proc, 20.0)
-        self._reader.join(timeout=5)
-        (self.state_dir / "mavproxy-output.txt").write_text("\n".join(self.lines) + "\n")
-
-
-@contextmanager
-def _mavproxy(master: str, state_dir: Path) -> Iterator[MavProxy]:
-    mp = MavProxy(master, state_dir)
-    try:
-        yield mp
-    finally:
-        mp.close()
 
 
 def _saved_params(path: Path) -> dict[str, float]:
@@ -182,7 +78,7 @@ def test_mavproxy_detects_downloads_arms_takes_off_changes_mode_and_lands(
     try:
         with (
             child_process(args, tmp_path / "vehicle.log") as vehicle,
-            _mavproxy(plan.mavproxy_master(1), tmp_path) as mp,
+            mavproxy(plan.mavproxy_master(1), tmp_path) as mp,
         ):
             listener.wait("HEARTBEAT", lambda h: True, STARTUP_S)
             _check_param_download(mp, listener, 1, 0)
@@ -269,7 +165,7 @@ def test_mavproxy_downloads_the_parameters_of_one_vehicle_of_a_launch_beside_our
                 lambda h: h.base_mode & ARMED and h.custom_mode == px4_custom_mode(4, 4),
                 STARTUP_S,
             )
-            with _mavproxy(plan.mavproxy_master(2), state_dir) as mp:
+            with mavproxy(plan.mavproxy_master(2), state_dir) as mp:
                 mp.expect(r"Mode MISSION", 0, STARTUP_S)
                 _check_param_download(mp, listener, 2, 0)
                 at = mp.send("status EXTENDED_SYS_STATE")

@@ -21,11 +21,9 @@ from __future__ import annotations
 
 import json
 import os
-import queue
 import re
 import socket
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -35,6 +33,7 @@ import MAVProxy  # noqa: F401  (the client under test must be installed: fail, n
 import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
+from mavproxy_client import MavProxy
 from pymavlink import mavutil
 from sitl import CLI, ROOT, run_launch
 
@@ -195,74 +194,6 @@ def test_a_signing_vehicle_takes_only_fresh_commands_signed_with_its_key(tmp_pat
     assert _stop_line_rejections(output) == {"unsigned": 1, "bad_signature": 1, "replay": 1}
 
 
-class MavProxy:
-    """MAVProxy driven through its stdin (as tests/test_clients_mavproxy.py does),
-    with the `signing` module loaded; its output is read by a thread."""
-
-    def __init__(self, master: str, state_dir: Path) -> None:
-        self.state_dir = state_dir
-        self.lines: list[str] = []
-        self._q: queue.Queue[str] = queue.Queue()
-        self.proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "MAVProxy.mavproxy",
-                f"--master={master}",
-                f"--state-basedir={state_dir}",
-                "--default-modules=",  # no console, map or other GUI module
-                "--load-module=arm,cmdlong,signing",
-            ],
-            cwd=state_dir,
-            env={**os.environ, "PYTHONUNBUFFERED": "1"},
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-        )
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self._q.put(line.rstrip("\n"))
-
-    def _pull(self) -> None:
-        while not self._q.empty():
-            self.lines.append(self._q.get_nowait())
-
-    def send(self, command: str) -> int:
-        """Write one command line; returns a cursor into the output."""
-        self._pull()
-        assert self.proc.stdin is not None and self.proc.poll() is None, "MAVProxy exited"
-        self.proc.stdin.write(command + "\n")
-        self.proc.stdin.flush()
-        return len(self.lines)
-
-    def seen(self, pattern: str, since: int, timeout_s: float) -> bool:
-        """Whether an output line after cursor `since` matches within `timeout_s`."""
-        rx = re.compile(pattern)
-        deadline = time.monotonic() + timeout_s
-        while True:
-            self._pull()
-            if any(rx.search(line) for line in self.lines[since:]):
-                return True
-            if time.monotonic() > deadline:
-                return False
-            time.sleep(0.1)
-
-    def close(self) -> None:
-        try:
-            if self.proc.stdin is not None and self.proc.poll() is None:
-                self.proc.stdin.close()
-            self.proc.wait(timeout=20)
-        except (OSError, subprocess.TimeoutExpired):
-            self.proc.kill()
-            self.proc.wait(timeout=10)
-        self._pull()
-        (self.state_dir / "mavproxy-output.txt").write_text("\n".join(self.lines) + "\n")
-
-
 class HeartbeatWatch:
     """The vehicle's heartbeats on its API link (a plain parser, no key: signed
     frames parse without checking), read by a thread."""
@@ -345,7 +276,9 @@ def test_mavproxy_arms_a_signing_vehicle_only_with_the_signing_key(tmp_path: Pat
     mp = None
     try:
         watch.wait(lambda: watch.beats > 0, STARTUP_S)
-        mp = MavProxy(f"udpout:127.0.0.1:{plan.vehicle_gcs_local(1)[1]}", state_dir)
+        mp = MavProxy(
+            f"udpout:127.0.0.1:{plan.vehicle_gcs_local(1)[1]}", state_dir, "arm,cmdlong,signing"
+        )
         # without the key: MAVProxy's messages are refused, it never hears the
         # vehicle, and its arm changes nothing
         assert mp.seen(r"Loaded module signing", 0, 60.0), "\n".join(mp.lines[-30:])
