@@ -24,7 +24,6 @@ import os
 import re
 import socket
 import subprocess
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -35,9 +34,9 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from mavproxy_client import MavProxy
 from pymavlink import mavutil
-from sitl import CLI, ROOT, run_launch
+from sitl import CLI, ROOT, Listener, run_launch
 
-from protocol.mavlink import new_parser, parse_datagram
+from protocol.mavlink import parse_datagram
 from protocol.ports import PortPlan, free_port_offset
 from protocol.signing import SignedParser, key_from_passphrase, load_key, write_key
 from swarm_sitl.bench import fleet_scenario_text
@@ -194,48 +193,6 @@ def test_a_signing_vehicle_takes_only_fresh_commands_signed_with_its_key(tmp_pat
     assert _stop_line_rejections(output) == {"unsigned": 1, "bad_signature": 1, "replay": 1}
 
 
-class HeartbeatWatch:
-    """The vehicle's heartbeats on its API link (a plain parser, no key: signed
-    frames parse without checking), read by a thread."""
-
-    def __init__(self, port: int) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", port))
-        self.sock.settimeout(0.1)
-        self.beats = 0
-        self.ever_armed = False
-        self.armed = False
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        rx = new_parser()
-        while not self._stop.is_set():
-            try:
-                data, _ = self.sock.recvfrom(65535)
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            for msg in parse_datagram(rx, data)[0]:
-                if msg.get_type() == "HEARTBEAT" and msg.get_srcSystem() == 1:
-                    self.beats += 1
-                    self.armed = bool(msg.base_mode & ARMED)
-                    self.ever_armed |= self.armed
-
-    def wait(self, cond: Any, timeout_s: float) -> None:
-        deadline = time.monotonic() + timeout_s
-        while not cond():
-            assert time.monotonic() < deadline, "the vehicle's heartbeats never showed it"
-            time.sleep(0.05)
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=5)
-        self.sock.close()
-
-
 def test_mavproxy_arms_a_signing_vehicle_only_with_the_signing_key(tmp_path: Path) -> None:
     passphrase = f"swarm-{os.getpid()}-{time.monotonic_ns()}"
     key_file = tmp_path / "mavproxy.key"
@@ -254,7 +211,9 @@ def test_mavproxy_arms_a_signing_vehicle_only_with_the_signing_key(tmp_path: Pat
 
     offset = free_port_offset(1)
     plan = PortPlan(offset)
-    watch = HeartbeatWatch(plan.vehicle_api_remote(1)[1])
+    # the vehicle's API link, heard by a silent plain parser (no key: signed frames
+    # parse without checking; it sends nothing the vehicle would refuse)
+    watch = Listener(plan.vehicle_api_remote(1)[1], 1, heartbeat=False)
     vehicle = subprocess.Popen(
         [
             *CLI,
@@ -275,7 +234,7 @@ def test_mavproxy_arms_a_signing_vehicle_only_with_the_signing_key(tmp_path: Pat
     state_dir.mkdir()
     mp = None
     try:
-        watch.wait(lambda: watch.beats > 0, STARTUP_S)
+        watch.wait("HEARTBEAT", lambda hb: True, STARTUP_S)
         mp = MavProxy(
             f"udpout:127.0.0.1:{plan.vehicle_gcs_local(1)[1]}", state_dir, "arm,cmdlong,signing"
         )
@@ -285,14 +244,14 @@ def test_mavproxy_arms_a_signing_vehicle_only_with_the_signing_key(tmp_path: Pat
         time.sleep(2.0)  # MAVProxy up and sending (heartbeats)
         at = mp.send("arm throttle")
         assert not mp.seen(r"ACCEPTED|Detected vehicle", at, 6.0)
-        assert not watch.ever_armed
+        assert not any(armed for armed, _ in watch.modes)  # no heartbeat ever showed it armed
         # with the key: detected, arm ACCEPTED, the vehicle armed
         at = mp.send(f"signing key {passphrase}")
         assert mp.seen(r"Setup signing key", at, 10.0), "\n".join(mp.lines[-30:])
         assert mp.seen(r"Detected vehicle 1:1", at, 20.0), "\n".join(mp.lines[-30:])
         at = mp.send("arm throttle")
         assert mp.seen(r"COMPONENT_ARM_DISARM: ACCEPTED", at, 15.0), "\n".join(mp.lines[-30:])
-        watch.wait(lambda: watch.armed, 10.0)
+        watch.wait("HEARTBEAT", lambda hb: bool(hb.base_mode & ARMED), 10.0)
     finally:
         if mp is not None:
             mp.close()
