@@ -210,7 +210,7 @@ def test_due_table_lists_exactly_the_streams_due_at_each_tick(every):
     assert table is not None
     for tick in range(3 * len(table) + 1):
         direct = [n for n, k in every.items() if k and (tick + _phase(k)) % k == 0]
-        assert table[tick % len(table)] == direct
+        assert table[tick % len(table)] == direct == telemetry.due_streams(every, _phase, tick)
     off = {n for n, k in every.items() if not k}
     assert not any(off & set(due) for due in table)  # a stream switched off is never due
 

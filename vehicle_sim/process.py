@@ -155,11 +155,10 @@ class VehicleProcess(ClockLoops):
         self.dropped_setpoints = 0
         self._warned_frames: set[int] = set()
         self.param_server = ParamServer(self.params, self.ap_params)
-        self._phases: dict[int, int] = {}
-        """Period [ticks] -> this vehicle's phase in it (see _phase)."""
         self._due_tables: list[list[list[str]] | None] = [None, None]
         """Per link: the streams due at each tick of one common period of the
-        link's streams (see _due); None: rebuilt at the next tick."""
+        link's streams (see _due); None: rebuilt at the next tick; []: no table
+        (periods whose common span is too long)."""
         self._in_nbrs: tuple[object, list[tuple[int, float]]] = (None, [])
         """(scenario, its topology's in-neighbours of this vehicle)."""
         self._others: tuple[object, list[tuple[float, float, float]]] = (None, [])
@@ -226,11 +225,7 @@ class VehicleProcess(ClockLoops):
         The 50 Hz samples the ground station records stay on the common grid,
         and the phase is even, so a slow message shares its tick (and its time
         stamp) with a 50 Hz sample, as GPS_RAW_INT with GLOBAL_POSITION_INT."""
-        phase = self._phases.get(period_ticks)
-        if phase is None:  # asked for every stream and link each tick: computed once
-            phase = 0 if period_ticks <= 5 else 2 * (self.vid * 37 % (period_ticks // 2))
-            self._phases[period_ticks] = phase
-        return phase
+        return 0 if period_ticks <= 5 else 2 * (self.vid * 37 % (period_ticks // 2))
 
     def _due(self, index: int) -> list[str]:
         """The streams due on link `index` at this tick, in stream order, from
@@ -238,11 +233,10 @@ class VehicleProcess(ClockLoops):
         instead of testing every stream of both links at every tick."""
         every = self.every[index]
         table = self._due_tables[index]
-        if table is None:
-            table = telemetry.due_table(every, self._phase)
-            if table is None:  # an unusual set of periods: stream by stream
-                return [n for n, k in every.items() if k and (self.tick + self._phase(k)) % k == 0]
-            self._due_tables[index] = table
+        if table is None:  # [] keeps a declined table from being retried each tick
+            table = self._due_tables[index] = telemetry.due_table(every, self._phase) or []
+        if not table:  # an unusual set of periods: stream by stream
+            return telemetry.due_streams(every, self._phase, self.tick)
         return list(table[self.tick % len(table)])
 
     def _ticks(self, interval_s: float) -> int:

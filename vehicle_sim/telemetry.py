@@ -336,20 +336,22 @@ DUE_TABLE_MAX_TICKS = 12_000
 """Longest common period of a link's streams kept as a table (2 minutes of ticks)."""
 
 
+def due_streams(every: dict[str, int], phase: Callable[[int], int], tick: int) -> list[str]:
+    """The streams due at `tick`, in `every`'s order: stream n of period k > 0
+    ticks is due when (tick + phase(k)) % k == 0."""
+    return [n for n, k in every.items() if k > 0 and (tick + phase(k)) % k == 0]
+
+
 def due_table(every: dict[str, int], phase: Callable[[int], int]) -> list[list[str]] | None:
-    """For each tick t of one common period of the streams (the least common
-    multiple of their periods in ticks), the streams due then, in `every`'s
-    order: stream n of period k > 0 is due when (t + phase(k)) % k == 0. None
-    when that span is over DUE_TABLE_MAX_TICKS (unusual periods: test each
-    stream at each tick instead)."""
+    """`due_streams` for each tick t of one common period of the streams (the
+    least common multiple of their periods in ticks). None when that span is
+    over DUE_TABLE_MAX_TICKS (unusual periods: ask due_streams at each tick)."""
     periods = [k for k in every.values() if k > 0]
     span = math.lcm(*periods) if periods else 1
     if span > DUE_TABLE_MAX_TICKS:
         return None
     phases = {k: phase(k) for k in set(periods)}
-    return [
-        [n for n, k in every.items() if k > 0 and (t + phases[k]) % k == 0] for t in range(span)
-    ]
+    return [due_streams(every, phases.__getitem__, t) for t in range(span)]
 
 
 MESSAGE_IDS: dict[int, str] = {
