@@ -168,11 +168,18 @@ class SignedParser(mavlink2.MAVLink):
 
 
 def pack(parser: mavlink2.MAVLink, msg: mavlink2.MAVLink_message) -> bytes:
-    """`msg` packed by `parser` (its sequence number; signed, on the wall clock,
-    if it is a SignedParser)."""
+    """`msg` packed by `parser` with the link's next sequence number (signed, on
+    the wall clock, if it is a SignedParser).
+
+    pymavlink advances the sequence in `MAVLink.send`, not in `pack`; without
+    this step every frame went out with sequence 0, and a client that counts
+    gaps in it (pymavlink's `mav_loss`, MAVProxy's link report, QGroundControl's
+    link quality) saw a link losing 255 of every 256 messages."""
     if isinstance(parser, SignedParser):
         parser.refresh_clock()
-    return bytes(msg.pack(parser))
+    data = bytes(msg.pack(parser))
+    parser.seq = (parser.seq + 1) % 256
+    return data
 
 
 def make_parser(

@@ -209,6 +209,20 @@ def test_heartbeat_is_about_1_hz(ground):
     assert 0.6 <= len(beats) / span <= 1.5, f"{len(beats)} heartbeats in {span:.1f} s"
 
 
+def test_sequence_numbers_count_every_frame_so_clients_report_no_loss(ground):
+    """Each frame carries the link's next sequence number (mod 256), which is
+    how pymavlink, MAVProxy and QGroundControl count lost messages."""
+    ground.wait("ATTITUDE_QUATERNION")
+    loss0, count0 = ground.conn.mav_loss, ground.conn.mav_count
+    msgs = ground.collect("ATTITUDE_QUATERNION", 1.5)
+    assert len(msgs) > 20
+    seqs = [msg.get_seq() for msg in msgs]
+    assert len(set(seqs)) > 20, f"sequence numbers repeat: {seqs[:10]}"
+    assert ground.conn.mav_count - count0 > 100
+    # UDP on loopback loses nothing: every gap pymavlink counts would be ours
+    assert ground.conn.mav_loss == loss0
+
+
 def test_api_link_streams_start_when_a_client_is_heard():
     """Until a client speaks on the API link the vehicle sends its heartbeat
     only; the client's first heartbeat brings every stream."""

@@ -38,6 +38,7 @@ from protocol.mavlink import (
     px4_custom_mode,
     px4_mode_from_do_set_mode,
 )
+from protocol.signing import make_parser, pack
 
 m = mavlink2
 INT_TYPES = {
@@ -220,6 +221,18 @@ def test_golden_heartbeat() -> None:
     assert back.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED
     assert back.base_mode & m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     assert mode_name(*decode_px4_custom_mode(back.custom_mode)) == "Hold"
+
+
+def test_pack_gives_each_frame_the_links_next_sequence_number() -> None:
+    for key in (None, bytes(range(32))):
+        mav = make_parser(key, 1, AUTOPILOT_COMPID)
+        mav.seq = 254
+        beat = m.MAVLink_heartbeat_message(m.MAV_TYPE_QUADROTOR, AUTOPILOT_TYPE, 0, 0, 0, 3)
+        frames = [pack(mav, beat) for _ in range(3)]
+        assert [f[4] for f in frames] == [254, 255, 0]  # byte 4 of a MAVLink 2 frame
+        back = m.MAVLink(None)
+        back.robust_parsing = True
+        assert [msg.get_seq() for msg in back.parse_buffer(b"".join(frames)) or []] == [254, 255, 0]
 
 
 # ---------------------------------------------------------------- parameters
