@@ -58,6 +58,8 @@ PORT_MAX: Final = 65535
 # catches), all ports stay below Linux's ephemeral range (32768..), and offset 0,
 # the stock tools' ports, is never taken by a test.
 DEFAULT_OFFSET_CANDIDATES: Final = tuple(range(100, 7000, 100))
+offset_candidates: Sequence[int] = DEFAULT_OFFSET_CANDIDATES
+"""The offsets free_port_offset tries by default (see there)."""
 
 Proto = Literal["udp", "tcp"]
 
@@ -231,7 +233,7 @@ def free_port_offset(
     *,
     host: str = "127.0.0.1",
     shift_web: bool = True,
-    candidates: Sequence[int] = DEFAULT_OFFSET_CANDIDATES,
+    candidates: Sequence[int] | None = None,
     rng: random.Random | None = None,
 ) -> int:
     """An offset whose plan for `n_vehicles` has every port free right now.
@@ -242,8 +244,12 @@ def free_port_offset(
     workers rarely pick the same one; the ports can still be taken between this
     call and their use, so bind promptly. Use the result as
     `PortPlan(offset, host, shift_web=shift_web)`. RuntimeError if none is free.
+
+    `candidates` defaults to `offset_candidates`, read at each call: a process
+    that runs beside others of its kind (a test worker) sets its own share there,
+    so that two of them never try the same offset in the same second.
     """
-    order = list(candidates)
+    order = list(offset_candidates if candidates is None else candidates)
     (rng or random.Random()).shuffle(order)
     for offset in order:
         plan = PortPlan(offset, host, shift_web=shift_web)

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import itertools
+import os
 import random
 import socket
 
 import pytest
 
+from protocol import ports
 from protocol.ports import (
     DEFAULT_OFFSET_CANDIDATES,
     MAX_VEHICLES,
@@ -120,6 +122,15 @@ def test_free_port_offset_binds_and_skips_busy_plans() -> None:
         busy.listen()
         with pytest.raises(RuntimeError):
             free_port_offset(1, candidates=[a], rng=rng)
+
+
+def test_free_port_offset_draws_from_this_process_share_of_offsets() -> None:
+    """conftest gives each parallel worker its own share (ports.offset_candidates)."""
+    share = ports.offset_candidates
+    if os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1") not in ("", "1"):
+        assert 0 < len(share) < len(DEFAULT_OFFSET_CANDIDATES)
+    picked = {free_port_offset(2, rng=random.Random(seed)) for seed in range(8)}
+    assert picked <= set(share)
 
 
 def test_free_port_offset_refuses_a_fleet_the_plan_cannot_hold() -> None:
