@@ -382,6 +382,12 @@ class GroundStation:
         scn = self.scenario
         n = scn.n_vehicles
         self.speed = speed
+        # the vehicles' states are samples taken once a loop (polled, in a ring
+        # of eight per vehicle): no thread of ours wakes per state, where the
+        # lockstep loop blocks on each one (Mailbox.wait)
+        self.mailbox.subscribe(
+            "state", keys.vehicle_state_any(self.fleet), polled=True, slots=8 * n
+        )
         freeze_startup_heap()
 
         def start_clock() -> None:

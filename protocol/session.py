@@ -14,6 +14,7 @@ import os
 import queue
 import time
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import zenoh
 
@@ -57,6 +58,10 @@ def open_session(
             time.sleep(0.2)
 
 
+RING_SLOTS = 64
+"""A polled subscription's default ring size (samples held between polls)."""
+
+
 class Mailbox:
     """Zenoh subscribers that feed one queue and wake `select()` through one pipe.
 
@@ -66,6 +71,13 @@ class Mailbox:
     zenoh together with no polling interval in the way (this is what makes
     lockstep fast), and takes in everything with one `drain()`, whatever the
     number of keys. Decoding is the owner's business (protocol.payloads).
+
+    A *polled* subscription has no callback: zenoh keeps its samples in a ring
+    and `drain()` takes them, so none of our threads wakes (and takes the GIL)
+    per sample. That is for a loop that polls at a steady rate anyway and
+    wants the latest samples of a stream (real time); such samples wake
+    neither `fileno()` nor `wait()`, their arrival time is the time they were
+    taken in, and the oldest are dropped when the ring is full.
     """
 
     def __init__(
@@ -87,11 +99,18 @@ class Mailbox:
         self._r, self._w = os.pipe()
         os.set_blocking(self._r, False)
         os.set_blocking(self._w, False)
-        self._subs: dict[str, zenoh.Subscriber[None]] = {}
+        self._subs: dict[str, zenoh.Subscriber[Any]] = {}
+        self._polled: list[tuple[str, zenoh.Subscriber[Any]]] = []
 
-    def subscribe(self, tag: str, key: str) -> None:
-        """Deliver samples on `key` (a key expression) under `tag`."""
+    def subscribe(self, tag: str, key: str, polled: bool = False, slots: int = RING_SLOTS) -> None:
+        """Deliver samples on `key` (a key expression) under `tag`; `polled`: held
+        in a ring of `slots` samples until the next drain (see the class)."""
         self.unsubscribe(tag)
+        if polled:
+            sub = self.session.declare_subscriber(key, zenoh.handlers.RingChannel(slots))
+            self._subs[tag] = sub
+            self._polled.append((tag, sub))
+            return
         put, w, wake = self._queue.put, self._w, self._wake
 
         def on_sample(sample: zenoh.Sample) -> None:
@@ -104,6 +123,7 @@ class Mailbox:
 
     def unsubscribe(self, tag: str) -> None:
         sub = self._subs.pop(tag, None)
+        self._polled = [(t, s) for t, s in self._polled if t != tag]
         if sub is not None:
             with contextlib.suppress(Exception):
                 sub.undeclare()
@@ -141,6 +161,11 @@ class Mailbox:
                 out.append(get())
             except queue.Empty:
                 break
+        if self._polled:
+            now = time.monotonic()
+            for tag, sub in self._polled:
+                while (sample := sub.try_recv()) is not None:
+                    out.append((tag, now, sample.payload.to_bytes()))
         if self._line is None:
             return out
         for item in out:

@@ -89,7 +89,11 @@ class FleetLink:
             ("poses", keys.obstacle_poses(fleet)),
             *clock_keys,
         ):
-            self.mailbox.subscribe(tag, key)
+            # the proximity feed is a stream of samples taken once per wake-up
+            # (polled: no thread of ours wakes per sample); the leader keeps its
+            # callback, whose arrival time is the measured zenoh latency, and the
+            # world's messages (rare, never to be dropped) theirs
+            self.mailbox.subscribe(tag, key, polled=tag == "proximity")
         self._neighbours: set[int] = set()
         # lockstep must not lose a state (it is the report that a tick is done);
         # in real time a state is a sample that the next one supersedes, and a
@@ -174,7 +178,9 @@ class FleetLink:
         for j in self._neighbours - wanted:
             self.mailbox.unsubscribe(f"vehicle/{j}")
         for j in sorted(wanted - self._neighbours):
-            self.mailbox.subscribe(f"vehicle/{j}", keys.vehicle_state(self.fleet, j))
+            self.mailbox.subscribe(
+                f"vehicle/{j}", keys.vehicle_state(self.fleet, j), polled=True
+            )  # samples, like the proximity feed
         self._neighbours = wanted
 
     def ready(self) -> bool:
