@@ -7,6 +7,7 @@ last good value is kept. The lockstep keys are fuzzed in a whole flight
 from __future__ import annotations
 
 import math
+import select
 import time
 from collections.abc import Callable, Iterator
 
@@ -17,7 +18,7 @@ from sitl import ROOT
 
 from protocol import keys, payloads
 from protocol.ports import PortPlan, free_port_offset
-from protocol.session import client_config, open_session, router_config
+from protocol.session import Mailbox, client_config, open_session, router_config
 from vehicle_sim.fleet_link import FleetLink
 
 SCENARIO = ROOT / "vehicle_sim" / "scenarios" / "paper-dynamic.toml"
@@ -133,3 +134,41 @@ def test_lockstep_subscribes_to_the_clock_only(
     _until(lambda: got == [b"tick 0"], fl)
     assert fl.rejected == {} and fl.leader is None
     fl.close()
+
+
+def test_polled_subscription_is_taken_by_drain_keeps_the_newest_and_wakes_nothing(
+    sessions,
+) -> None:
+    """Mailbox.subscribe(polled=True): samples wait in zenoh's ring until drain();
+    a full ring drops the oldest; the pipe that wakes select() stays quiet."""
+    router, client = sessions
+    box = Mailbox(client)
+    try:
+        box.subscribe("s", "test/polled", polled=True, slots=4)
+        box.subscribe("c", "test/called")
+        pub_s = router.declare_publisher("test/polled")
+        pub_c = router.declare_publisher("test/called")
+        time.sleep(0.5)  # the subscriptions reach the router
+        for k in range(10):
+            pub_s.put(bytes([k]))
+        pub_c.put(b"called")
+        deadline = time.monotonic() + 10.0
+        while not select.select([box.fileno()], [], [], 0.1)[0]:
+            assert time.monotonic() < deadline, "the called-back sample never woke the pipe"
+        time.sleep(0.3)  # the polled samples have arrived too
+        got = box.drain()
+        assert [(tag, data) for tag, _, data in got] == [
+            ("c", b"called"),
+            *(("s", bytes([k])) for k in range(6, 10)),
+        ]
+        assert all(math.isfinite(t) for _, t, _ in got)
+        for k in range(3):
+            pub_s.put(bytes([20 + k]))
+        time.sleep(0.3)
+        assert not select.select([box.fileno()], [], [], 0.0)[0]  # polled: no wake-up
+        assert [data for _, _, data in box.drain()] == [b"\x14", b"\x15", b"\x16"]
+        assert box.drain() == []
+        box.unsubscribe("s")
+        assert box.tags() == ["c"]
+    finally:
+        box.close()
