@@ -4,12 +4,19 @@
 FROM python:3.11-slim
 
 WORKDIR /opt/swarm-sitl
-COPY pyproject.toml README.md ./
+COPY pyproject.toml setup.py README.md ./
 COPY vehicle_sim ./vehicle_sim
 COPY gcs ./gcs
 COPY protocol ./protocol
 COPY swarm_sitl ./swarm_sitl
-RUN pip install --no-cache-dir . && useradd --create-home pilot
+# a C compiler for the install only: setup.py compiles the flight core with
+# mypyc (about 2.5x faster); it is removed again in the same layer
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends gcc libc6-dev \
+    && pip install --no-cache-dir . \
+    && apt-get purge -y gcc libc6-dev && apt-get autoremove -y \
+    && rm -rf /var/lib/apt/lists/* \
+    && useradd --create-home pilot
 USER pilot
 WORKDIR /home/pilot
 

@@ -18,6 +18,7 @@ from rich.console import Console
 from rich.table import Table
 
 from swarm_sitl.bench_obstacles import bench_nearest_query
+from vehicle_sim import flight_core_build
 from vehicle_sim.scenario import load_scenario
 from vehicle_sim.swarm import simulate
 
@@ -34,7 +35,8 @@ def machine_description() -> str:
         pass
     return (
         f"{cpu}, {os.cpu_count()} logical cores, Python {platform.python_version()}, "
-        f"numpy {np.__version__}, {platform.system()} {platform.release()}"
+        f"numpy {np.__version__}, {platform.system()} {platform.release()}, "
+        f"flight core {flight_core_build()}"
     )
 
 

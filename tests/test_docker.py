@@ -92,5 +92,6 @@ def test_the_image_holds_every_package_and_runs_the_cli() -> None:
     ]
     for top in {p.split(".")[0] for p in packages}:
         assert re.search(rf"^COPY {top} ", text, re.M), top
+    assert re.search(r"^COPY pyproject.toml setup.py ", text, re.M)  # the build hook
     assert 'ENTRYPOINT ["swarm-sitl"]' in text
     assert re.search(r"^FROM python:3\.11", text, re.M)
