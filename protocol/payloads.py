@@ -97,8 +97,18 @@ def _vector(where: str, v: object, n: int) -> tuple[float, ...]:
 
 
 def _is_finite_vec3(v: object) -> bool:
-    """The decoder's shape of a valid Vec3, checked without building messages."""
-    return type(v) is tuple and len(v) == 3 and all(type(c) is float and c - c == 0.0 for c in v)
+    """The decoder's shape of a valid Vec3, checked without building messages
+    (unrolled: it runs for every entry of a fleet-wide list, 50 times a second;
+    x - x is 0.0 for a finite x and NaN for inf or NaN, and NaN spreads)."""
+    if type(v) is not tuple or len(v) != 3:
+        return False
+    x, y, z = v
+    return (
+        type(x) is float
+        and type(y) is float
+        and type(z) is float
+        and (x - x) + (y - y) + (z - z) == 0.0
+    )
 
 
 def _is_vid(x: object) -> bool:

@@ -273,12 +273,16 @@ class ClockLoops:
         t = self.world_t_s
         ls = fl.leader
         d = t - ls.t_s
+        # unrolled (every tick): p + v d + a d^2 / 2 and v + a d per axis
+        (px, py, pz), (vx, vy, vz) = ls.pos_enu_m, ls.vel_enu_mps
+        ax, ay, az = ls.acc_enu_mps2
         leader = LeaderState(
-            tuple(
-                p + v * d + 0.5 * a * d * d
-                for p, v, a in zip(ls.pos_enu_m, ls.vel_enu_mps, ls.acc_enu_mps2, strict=True)
-            ),  # type: ignore[arg-type]
-            tuple(v + a * d for v, a in zip(ls.vel_enu_mps, ls.acc_enu_mps2, strict=True)),  # type: ignore[arg-type]
+            (
+                px + vx * d + 0.5 * ax * d * d,
+                py + vy * d + 0.5 * ay * d * d,
+                pz + vz * d + 0.5 * az * d * d,
+            ),
+            (vx + ax * d, vy + ay * d, vz + az * d),
             ls.acc_enu_mps2,
         )
         if self._others[0] is not fl.proximity:  # once per proximity message
@@ -290,10 +294,8 @@ class ClockLoops:
             dj = t - st.t_s
             if dj > timeout_s:
                 continue  # a lost neighbour leaves the consensus term
-            pos = tuple(
-                p + v * dj for p, v in zip(st.agent_pos_enu_m, st.agent_vel_enu_mps, strict=True)
-            )
-            agents[j] = AgentState(pos, st.agent_vel_enu_mps)  # type: ignore[arg-type]
+            (qx, qy, qz), (ux, uy, uz) = st.agent_pos_enu_m, st.agent_vel_enu_mps
+            agents[j] = AgentState((qx + ux * dj, qy + uy * dj, qz + uz * dj), st.agent_vel_enu_mps)
         return self._inputs(leader, self._others[1], agents)
 
     def realtime_report(self) -> Any:
