@@ -280,10 +280,14 @@ class GroundStation:
         what: str,
         retry_s: float = 20.0,
         targets: Iterable[int] | None = None,
+        rearm: bool = False,
     ) -> None:
         """Send one command to every vehicle (or to `targets`) and wait until each
         accepts it; TEMPORARILY_REJECTED (e.g. the formation data not yet
-        received) is retried."""
+        received) is retried. `rearm`: a vehicle still waiting whose heartbeat
+        says disarmed is armed again before the retry (a vehicle armed on the
+        ground disarms after COM_DISARM_PRFLT, 10 s, which a slow start of the
+        rest of the fleet can outlast)."""
         deadline = self.clock() + retry_s
         pending = set(self.active() if targets is None else targets) - set(self.lost)
         while pending:
@@ -304,6 +308,12 @@ class GroundStation:
                     raise StationError(f"vehicles {sorted(pending)} did not accept {what}")
                 self.publish_world()
                 self._pause(0.2)
+                disarmed = [v for v in sorted(pending) if rearm and not self._heard_armed(v)]
+                if disarmed:
+                    self.log(f"gcs: vehicles {disarmed} disarmed while waiting; arming again")
+                    self.command_all(
+                        m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm", retry_s, disarmed
+                    )
 
     def run_lockstep(self, progress: Callable[[float], None] | None = None) -> None:
         freeze_startup_heap()
@@ -524,6 +534,7 @@ class GroundStation:
             (float(m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)),
             "formation start (Mission mode)",
             retry_s=START_RETRY_S,
+            rearm=True,
         )
 
     def _tick(self, k: int) -> None:
@@ -571,6 +582,11 @@ class GroundStation:
             )
         except StationError as exc:
             self.log(f"gcs: landing: {exc}")
+
+    def _heard_armed(self, vid: int) -> bool:
+        """Armed, as the vehicle's last heartbeat said."""
+        link = self.hub.vehicles.get(vid)
+        return link is not None and link.armed
 
     def _armed(self) -> list[int]:
         """Vehicles armed now (a vehicle landed from the browser view is not)."""
