@@ -65,8 +65,5 @@ class OptionalBuildExt(build_ext):
                     os.remove(path)  # never a partial set of compiled modules
             self.extensions = []
 
-    def get_outputs(self) -> list[str]:
-        return super().get_outputs() if self.extensions else []
-
 
 setup(ext_modules=_extensions(), cmdclass={"build_ext": OptionalBuildExt})

@@ -308,8 +308,8 @@ class GroundStation:
                     raise StationError(f"vehicles {sorted(pending)} did not accept {what}")
                 self.publish_world()
                 self._pause(0.2)
-                disarmed = [v for v in sorted(pending) if rearm and not self._heard_armed(v)]
-                if disarmed:
+                armed = set(self._armed())  # as their heartbeats say
+                if rearm and (disarmed := [v for v in sorted(pending) if v not in armed]):
                     self.log(f"gcs: vehicles {disarmed} disarmed while waiting; arming again")
                     self.command_all(
                         m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm", retry_s, disarmed
@@ -582,11 +582,6 @@ class GroundStation:
             )
         except StationError as exc:
             self.log(f"gcs: landing: {exc}")
-
-    def _heard_armed(self, vid: int) -> bool:
-        """Armed, as the vehicle's last heartbeat said."""
-        link = self.hub.vehicles.get(vid)
-        return link is not None and link.armed
 
     def _armed(self) -> list[int]:
         """Vehicles armed now (a vehicle landed from the browser view is not)."""
