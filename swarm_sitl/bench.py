@@ -18,6 +18,7 @@ from rich.console import Console
 from rich.table import Table
 
 from swarm_sitl.bench_obstacles import bench_nearest_query
+from swarm_sitl.launch import cli_command
 from vehicle_sim import flight_core_build
 from vehicle_sim.scenario import load_scenario
 from vehicle_sim.swarm import simulate
@@ -111,7 +112,6 @@ def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str,
     time (RTF >= 0.99 and no vehicle clock more than 50 ms behind)."""
     import json
     import subprocess
-    import sys
     import tempfile
     from pathlib import Path
 
@@ -134,9 +134,7 @@ def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str,
         path.write_text(text)
         out = Path(tmp) / "out"
         cmd = [
-            sys.executable,
-            "-m",
-            "swarm_sitl.cli",
+            *cli_command(),
             "launch",
             str(path),
             "--clock",
@@ -250,7 +248,6 @@ def bench_realtime_scaling(
     import json
     import resource
     import subprocess
-    import sys
     import tempfile
     from pathlib import Path
 
@@ -279,9 +276,7 @@ def bench_realtime_scaling(
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
             done = subprocess.run(
                 [
-                    sys.executable,
-                    "-m",
-                    "swarm_sitl.cli",
+                    *cli_command(),
                     "launch",
                     str(path),
                     "--clock",

@@ -23,8 +23,21 @@ from swarm_sitl.procs import ChildSpec, StopRequested, Supervisor, install_signa
 from vehicle_sim.scenario import load_scenario
 
 
-def _cli() -> list[str]:
-    return [sys.executable, "-m", "swarm_sitl.cli"]
+def cli_command() -> list[str]:
+    """`python -m swarm_sitl.cli` for a child process that imports the same
+    swarm-sitl as this one.
+
+    `python -m` puts the working directory first on the import path, so a
+    launch started inside a source checkout after `pip install .` would run its
+    ground station and vehicles from the checkout (pure Python) rather than the
+    installed, compiled package the launcher itself runs. `-P` (Python 3.11)
+    leaves the working directory out, unless it is where this process's
+    package came from (a source tree run in place, the tests)."""
+    import swarm_sitl
+
+    tree = Path(swarm_sitl.__file__).resolve().parents[1]
+    same = tree == Path.cwd().resolve()
+    return [sys.executable, *([] if same else ["-P"]), "-m", "swarm_sitl.cli"]
 
 
 def launch(
@@ -68,7 +81,7 @@ def launch(
                 ChildSpec(
                     "gcs",
                     [
-                        *_cli(),
+                        *cli_command(),
                         "gcs",
                         str(scn.source),
                         "--method",
@@ -85,7 +98,7 @@ def launch(
                     ChildSpec(
                         f"vehicle-{i}",
                         [
-                            *_cli(),
+                            *cli_command(),
                             "vehicle",
                             "--id",
                             str(i),
