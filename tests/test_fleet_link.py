@@ -42,6 +42,24 @@ def _until(cond: Callable[[], bool], fl: FleetLink, timeout_s: float = 10.0) -> 
         fl.poll()
 
 
+def _put_until(
+    router: zenoh.Session, puts: list[tuple[str, bytes]], cond: Callable[[], bool], fl: FleetLink
+) -> None:
+    """Publish `puts` again every 0.2 s until `cond`: a subscription just
+    declared may not have reached the router yet (the ground station, too,
+    republishes the world until the fleet has it)."""
+    deadline = time.monotonic() + 10.0
+    while not cond():
+        assert time.monotonic() < deadline, "timed out"
+        for key, data in puts:
+            router.put(key, data)
+        for _ in range(20):
+            time.sleep(0.01)
+            fl.poll()
+            if cond():
+                return
+
+
 def _config() -> bytes:
     return payloads.encode(
         payloads.ScenarioConfig(
@@ -75,16 +93,19 @@ def test_realtime_keys_refuse_garbage_and_keep_the_last_good_value(
     fleet = "fleetlink"
     fl = FleetLink(client, fleet, 1)
     assert "tick" not in fl.mailbox.tags()  # real time: no clock ticks
-    router.put(keys.scenario_config(fleet), _config())
-    _until(lambda: fl.scenario is not None, fl)
+    _put_until(
+        router, [(keys.scenario_config(fleet), _config())], lambda: fl.scenario is not None, fl
+    )
     assert "vehicle/2" in fl.mailbox.tags()  # paper-dynamic: vehicle 1 hears vehicle 2
     time.sleep(0.3)  # the new subscription reaches the router
     good_leader = payloads.LeaderState(
         t_s=1.0, pos_enu_m=(0.6, 0.0, 2.0), vel_enu_mps=(0.6, 0.1, 0.0), acc_enu_mps2=(0, 0, 0)
     )
-    router.put(keys.leader_state(fleet), payloads.encode(good_leader))
-    router.put(keys.vehicle_state(fleet, 2), payloads.encode(_state(2, 5)))
-    _until(lambda: fl.leader is not None and 2 in fl.latest_neighbour, fl)
+    good = [
+        (keys.leader_state(fleet), payloads.encode(good_leader)),
+        (keys.vehicle_state(fleet, 2), payloads.encode(_state(2, 5))),
+    ]
+    _put_until(router, good, lambda: fl.leader is not None and 2 in fl.latest_neighbour, fl)
     enc = msgspec.msgpack.encode
     nan_leader = enc(
         {
@@ -125,8 +146,12 @@ def test_lockstep_subscribes_to_the_clock_only(
     fl = FleetLink(client, "fleetlock", 1, lockstep=True)
     got: list[bytes] = []
     fl.on_tick = got.append
-    router.put(keys.scenario_config("fleetlock"), _config())
-    _until(lambda: fl.scenario is not None, fl)
+    _put_until(
+        router,
+        [(keys.scenario_config("fleetlock"), _config())],
+        lambda: fl.scenario is not None,
+        fl,
+    )
     assert sorted(fl.mailbox.tags()) == ["config", "mesh", "poses"]
     time.sleep(0.3)  # the subscriptions reach the router
     router.put(keys.leader_state("fleetlock"), b"not for a lockstep vehicle")
