@@ -308,12 +308,8 @@ class GroundStation:
                     raise StationError(f"vehicles {sorted(pending)} did not accept {what}")
                 self.publish_world()
                 self._pause(0.2)
-                armed = set(self._armed())  # as their heartbeats say
-                if rearm and (disarmed := [v for v in sorted(pending) if v not in armed]):
-                    self.log(f"gcs: vehicles {disarmed} disarmed while waiting; arming again")
-                    self.command_all(
-                        m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm", retry_s, disarmed
-                    )
+                if rearm:
+                    self._rearm(pending, retry_s)
 
     def run_lockstep(self, progress: Callable[[float], None] | None = None) -> None:
         freeze_startup_heap()
@@ -582,6 +578,14 @@ class GroundStation:
             )
         except StationError as exc:
             self.log(f"gcs: landing: {exc}")
+
+    def _rearm(self, pending: set[int], retry_s: float) -> None:
+        """Arm again the vehicles of `pending` whose heartbeat says disarmed."""
+        armed = set(self._armed())
+        disarmed = [v for v in sorted(pending) if v not in armed]
+        if disarmed:
+            self.log(f"gcs: vehicles {disarmed} disarmed while waiting; arming again")
+            self.command_all(m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm", retry_s, disarmed)
 
     def _armed(self) -> list[int]:
         """Vehicles armed now (a vehicle landed from the browser view is not)."""
