@@ -280,14 +280,10 @@ class GroundStation:
         what: str,
         retry_s: float = 20.0,
         targets: Iterable[int] | None = None,
-        rearm: bool = False,
     ) -> None:
         """Send one command to every vehicle (or to `targets`) and wait until each
         accepts it; TEMPORARILY_REJECTED (e.g. the formation data not yet
-        received) is retried. `rearm`: a vehicle still waiting whose heartbeat
-        says disarmed is armed again before the retry (a vehicle armed on the
-        ground disarms after COM_DISARM_PRFLT, 10 s, which a slow start of the
-        rest of the fleet can outlast)."""
+        received) is retried."""
         deadline = self.clock() + retry_s
         pending = set(self.active() if targets is None else targets) - set(self.lost)
         while pending:
@@ -308,8 +304,6 @@ class GroundStation:
                     raise StationError(f"vehicles {sorted(pending)} did not accept {what}")
                 self.publish_world()
                 self._pause(0.2)
-                if rearm:
-                    self._rearm(pending, retry_s)
 
     def run_lockstep(self, progress: Callable[[float], None] | None = None) -> None:
         freeze_startup_heap()
@@ -530,7 +524,6 @@ class GroundStation:
             (float(m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)),
             "formation start (Mission mode)",
             retry_s=START_RETRY_S,
-            rearm=True,
         )
 
     def _tick(self, k: int) -> None:
@@ -578,14 +571,6 @@ class GroundStation:
             )
         except StationError as exc:
             self.log(f"gcs: landing: {exc}")
-
-    def _rearm(self, pending: set[int], retry_s: float) -> None:
-        """Arm again the vehicles of `pending` whose heartbeat says disarmed."""
-        armed = set(self._armed())
-        disarmed = [v for v in sorted(pending) if v not in armed]
-        if disarmed:
-            self.log(f"gcs: vehicles {disarmed} disarmed while waiting; arming again")
-            self.command_all(m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm", retry_s, disarmed)
 
     def _armed(self) -> list[int]:
         """Vehicles armed now (a vehicle landed from the browser view is not)."""
