@@ -57,7 +57,9 @@ PORT_MAX: Final = 65535
 # larger fleet's plans can overlap, which the binding check of free_port_offset
 # catches), all ports stay below Linux's ephemeral range (32768..), and offset 0,
 # the stock tools' ports, is never taken by a test.
-DEFAULT_OFFSET_CANDIDATES: Final = tuple(range(100, 7000, 100))
+DEFAULT_OFFSET_CANDIDATES: Final = tuple(o for o in range(100, 7000, 100) if o != 2000)
+"""Offset 2000 is left out: its web view would be on TCP 10080, a port browsers
+refuse to open (Chromium: ERR_UNSAFE_PORT)."""
 offset_candidates: Sequence[int] = DEFAULT_OFFSET_CANDIDATES
 """The offsets free_port_offset tries by default (see there)."""
 
