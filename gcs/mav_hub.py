@@ -44,6 +44,8 @@ class VehicleLinkState:
     armed: bool = False
     custom_mode: int = 0
     messages: int = 0
+    last_text: str = ""
+    """The latest STATUSTEXT (e.g. why a command was refused)."""
 
     def alive(self, now_s: float) -> bool:
         return now_s - self.last_heartbeat_s < HEARTBEAT_TIMEOUT_S
@@ -108,6 +110,8 @@ class MavHub:
                     v.custom_mode = msg.custom_mode
                 elif kind == "COMMAND_ACK" and msg.target_system in (0, GCS_SYSID):
                     self.tracker.ack(now, sysid, msg.command, msg.result)
+                elif kind == "STATUSTEXT":
+                    v.last_text = str(msg.text)
                 if self.on_message is not None:
                     self.on_message(sysid, msg)
                 count += 1

@@ -301,9 +301,20 @@ class GroundStation:
                     raise StationError(f"vehicle {vid} refused {what} (MAV_RESULT {c.result})")
             if pending:
                 if self.clock() > deadline:
-                    raise StationError(f"vehicles {sorted(pending)} did not accept {what}")
+                    raise StationError(
+                        f"vehicles {sorted(pending)} did not accept {what}: "
+                        + "; ".join(self._link_summary(v) for v in sorted(pending))
+                    )
                 self.publish_world()
                 self._pause(0.2)
+
+    def _link_summary(self, vid: int) -> str:
+        """What the ground station last heard of a vehicle, for an error message."""
+        v = self.hub.vehicles.get(vid)
+        if v is None:
+            return f"vehicle {vid} never heard"
+        said = f", last said {v.last_text!r}" if v.last_text else ""
+        return f"vehicle {vid} {'armed' if v.armed else 'disarmed'}{said}"
 
     def run_lockstep(self, progress: Callable[[float], None] | None = None) -> None:
         freeze_startup_heap()
