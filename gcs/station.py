@@ -44,6 +44,9 @@ MISSION_MODE = (4, 4)  # PX4 AUTO.MISSION: formation flight
 LANDING_TIMEOUT_S = 30.0
 START_RETRY_S = 60.0  # arming and formation start: retries of TEMPORARILY_REJECTED
 TICK_TIMEOUT_S = 30.0
+WORLD_REPUBLISH_S = 0.5
+"""While the fleet starts, the world (scenario, meshes, poses) goes out again
+this often: a lossy network loses some of it."""
 SETTLED_TICK = 100
 """Real time: a vehicle counts as settled once its clock has run this many
 ticks (1 s) since the world (scenario, meshes) was published to it: parsing the
@@ -86,6 +89,8 @@ class GroundStation:
     states: dict[int, dict[int, payloads.VehicleState]] = field(default_factory=dict)
     lost: dict[int, float] = field(default_factory=dict)
     """Vehicles whose heartbeat stopped, with the mission time it was noticed."""
+    accepted_s: dict[tuple[int, int], float] = field(default_factory=dict)
+    """(vehicle, command) -> station clock when its last acceptance was taken in."""
     last_tick: int = 0
     web: WebHook | None = None
     signing_key: bytes | None = None
@@ -206,13 +211,25 @@ class GroundStation:
                 continue
             self.states.setdefault(st.vid, {})[st.tick] = st
 
-    def _wait(self, ready: Callable[[], bool], timeout_s: float, what: str) -> None:
+    def _wait(
+        self,
+        ready: Callable[[], bool],
+        timeout_s: float,
+        what: str,
+        meanwhile: Callable[[], None] | None = None,
+    ) -> None:
+        """Service the links until `ready()`; `meanwhile` runs every
+        WORLD_REPUBLISH_S while waiting."""
         deadline = self.clock() + timeout_s
+        next_s = self.clock() + WORLD_REPUBLISH_S
         while not ready():
             if self.clock() > deadline:
                 raise StationError(f"timed out after {timeout_s:.0f} s waiting for {what}")
             select.select(self._fds(), [], [], 0.05)
             self.poll()
+            if meanwhile is not None and self.clock() >= next_s:
+                meanwhile()
+                next_s = self.clock() + WORLD_REPUBLISH_S
 
     def _fds(self) -> list[int]:
         return [self.hub.fileno(), self.mailbox.fileno()]
@@ -280,10 +297,14 @@ class GroundStation:
         what: str,
         retry_s: float = 20.0,
         targets: Iterable[int] | None = None,
+        rearm: bool = False,
     ) -> None:
         """Send one command to every vehicle (or to `targets`) and wait until each
         accepts it; TEMPORARILY_REJECTED (e.g. the formation data not yet
-        received) is retried."""
+        received) is retried. `rearm`: a vehicle still waiting that has disarmed
+        since it accepted its arming (a heartbeat heard after that acceptance
+        says disarmed: COM_DISARM_PRFLT, 10 s on the ground, or a user) is armed
+        again before the retry."""
         deadline = self.clock() + retry_s
         pending = set(self.active() if targets is None else targets) - set(self.lost)
         while pending:
@@ -294,7 +315,10 @@ class GroundStation:
                 return all(c.result is not None or c in self.hub.tracker.failed for c in batch)
 
             self._wait(settled, 30.0, f"{what} acknowledgements")
+            now = self.clock()
             for vid, c in cmds.items():
+                if c.result == m.MAV_RESULT_ACCEPTED:
+                    self.accepted_s[(vid, command)] = now
                 if c.result == m.MAV_RESULT_ACCEPTED or vid in self.lost:
                     pending.discard(vid)
                 elif c.result not in (m.MAV_RESULT_TEMPORARILY_REJECTED, None):
@@ -307,6 +331,24 @@ class GroundStation:
                     )
                 self.publish_world()
                 self._pause(0.2)
+                disarmed = [v for v in sorted(pending) if rearm and self._disarmed_since_arming(v)]
+                if disarmed:
+                    self.log(f"gcs: vehicles {disarmed} disarmed while waiting; arming again")
+                    self.command_all(
+                        m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm", retry_s, disarmed
+                    )
+
+    def _disarmed_since_arming(self, vid: int) -> bool:
+        """A heartbeat heard after the vehicle's last accepted arming says disarmed
+        (an older one may predate the arming: heartbeats come at 1 Hz)."""
+        link = self.hub.vehicles.get(vid)
+        armed_s = self.accepted_s.get((vid, m.MAV_CMD_COMPONENT_ARM_DISARM))
+        return (
+            link is not None
+            and armed_s is not None
+            and link.last_heartbeat_s > armed_s
+            and not link.armed
+        )
 
     def _link_summary(self, vid: int) -> str:
         """What the ground station last heard of a vehicle, for an error message."""
@@ -517,12 +559,20 @@ class GroundStation:
         # vehicles' clocks caught up, before a real-time mission clock starts
         self.publish_world()
         self.world_ticks = {v: max(self.states.get(v, ()), default=0) for v in range(1, n + 1)}
+        # a lossy network may lose some of it: it goes out again every
+        # WORLD_REPUBLISH_S while the fleet settles (a repeat costs a vehicle a
+        # comparison of bytes), so that the fleet holds it when it is armed
         self._wait(
-            lambda: all(has_state(v) for v in range(1, n + 1)), 60.0, "vehicle states on zenoh"
+            lambda: all(has_state(v) for v in range(1, n + 1)),
+            60.0,
+            "vehicle states on zenoh",
+            meanwhile=self.publish_world,
         )
-        # the formation data (scenario, meshes) must reach every vehicle first (a
-        # vehicle refuses to arm until it has it); a vehicle on a loaded machine
-        # may take a while, so the start is patient
+        # a vehicle arms without the formation data but refuses the formation
+        # start (TEMPORARILY_REJECTED) until it holds it, and one armed on the
+        # ground disarms by itself after COM_DISARM_PRFLT (10 s): the start
+        # retries, arms again a vehicle that disarmed meanwhile, and is patient
+        # with a loaded machine
         self.command_all(m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm", retry_s=START_RETRY_S)
         # the mission clock starts once the whole fleet holds the formation data
         # and is armed: in real time, a fleet parsing the scenario at once is a
@@ -535,6 +585,7 @@ class GroundStation:
             (float(m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)),
             "formation start (Mission mode)",
             retry_s=START_RETRY_S,
+            rearm=True,
         )
 
     def _tick(self, k: int) -> None:
