@@ -197,3 +197,54 @@ def test_polled_subscription_is_taken_by_drain_keeps_the_newest_and_wakes_nothin
         assert box.tags() == ["c"]
     finally:
         box.close()
+
+
+def test_the_world_may_arrive_in_any_order(
+    sessions: tuple[zenoh.Session, zenoh.Session],
+) -> None:
+    """Meshes and poses before the scenario (a lossy link lost the first
+    scenario message): the obstacles the control loop asked for meanwhile do
+    not stay cached once the scenario names them."""
+    from vehicle_sim.scenario import load_scenario
+
+    router, client = sessions
+    fleet = "worldorder"
+    scn = load_scenario(str(SCENARIO))
+    names = tuple(o.name for o in scn.obstacles)
+    assert len(names) >= 2
+    fl = FleetLink(client, fleet, 1)
+    meshes = [
+        (
+            keys.obstacle_mesh(fleet, o.name),
+            payloads.encode(payloads.obstacle_mesh_from_arrays(o.name, o.vertices_m, o.faces)),
+        )
+        for o in scn.obstacles
+    ]
+    poses = payloads.ObstaclePoses(
+        t_s=0.0,
+        poses=tuple(
+            payloads.ObstaclePose(
+                name=o.name,
+                pos_enu_m=o.motion.pos0_enu_m,
+                vel_enu_mps=o.motion.vel_enu_mps,
+                yaw_rad=o.motion.yaw0_rad,
+                yaw_rate_radps=o.motion.yaw_rate_radps,
+            )
+            for o in scn.obstacles
+        ),
+    )
+    world = [*meshes, (keys.obstacle_poses(fleet), payloads.encode(poses))]
+    _put_until(router, world, lambda: len(fl.meshes) == len(names) and fl.poses is not None, fl)
+    assert fl.obstacles() == ()  # no scenario yet: it names no obstacle
+    assert not fl.ready()
+    config = payloads.ScenarioConfig(
+        toml_text=SCENARIO.read_text(encoding="utf-8"), method="proposed", obstacle_names=names
+    )
+    _put_until(
+        router,
+        [(keys.scenario_config(fleet), payloads.encode(config))],
+        lambda: fl.scenario is not None,
+        fl,
+    )
+    assert fl.ready()
+    assert tuple(o.name for o in fl.obstacles()) == names

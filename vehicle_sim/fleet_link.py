@@ -155,7 +155,11 @@ class FleetLink:
                 self.rejected[tag] += 1
                 return
             self.scenario, self.method = scn, cfg.method
-            self.obstacle_names = cfg.obstacle_names
+            if cfg.obstacle_names != self.obstacle_names:
+                # obstacles built before (meshes and poses may come first) were
+                # filtered by the old names
+                self.obstacle_names = cfg.obstacle_names
+                self._obstacles = None
             self._last_config = data
             self._subscribe_neighbours(scn)
         elif tag == "mesh":
