@@ -41,6 +41,28 @@ def client_config(connect: Sequence[str]) -> zenoh.Config:
     return cfg
 
 
+SINGLE_WORKER_RUNTIME = (
+    "(app: (worker_threads: 1), acc: (handover: app), tx: (handover: app), "
+    "rx: (handover: app), net: (handover: app))"
+)
+"""zenoh's runtimes (application, accept, transmit, receive, network) on one
+tokio worker thread, in zenoh's ZENOH_RUNTIME syntax. By default each has its
+own pool (about seven threads in a client); a vehicle exchanges a few hundred
+small samples a second, and many vehicle processes on few cores then spend
+their time waking each other's idle threads."""
+
+
+def use_single_worker_runtime() -> bool:
+    """Run this process's zenoh on one worker thread (SINGLE_WORKER_RUNTIME),
+    unless ZENOH_RUNTIME is set already (the user's choice wins). zenoh reads
+    it when the first session opens: call this before. Returns whether the
+    setting is ours."""
+    if "ZENOH_RUNTIME" in os.environ:
+        return False
+    os.environ["ZENOH_RUNTIME"] = SINGLE_WORKER_RUNTIME
+    return True
+
+
 def open_session(
     cfg: zenoh.Config | Callable[[], zenoh.Config],
     retry_for_s: float = 0.0,

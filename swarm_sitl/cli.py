@@ -227,8 +227,13 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
 
     from gcs.station import GroundStation, StationError
     from protocol.ports import PortPlan
+    from protocol.session import use_single_worker_runtime
     from vehicle_sim.scenario import load_scenario
 
+    # the router's work is many small samples: one worker thread keeps its
+    # wake-ups off a machine that the vehicle processes share (a 32-vehicle
+    # fleet on two cores holds real time this way, not with zenoh's pools)
+    use_single_worker_runtime()
     key = _signing_key(args)
     scn = load_scenario(args.scenario)
     out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-gcs"

@@ -46,7 +46,7 @@ from protocol.mavlink import (
     mavlink2,
 )
 from protocol.ports import PortPlan
-from protocol.session import client_config, open_session
+from protocol.session import client_config, open_session, use_single_worker_runtime
 from vehicle_sim import autopilot as ap_mod
 from vehicle_sim import battery, events, failsafe, mav_commands, parameters, telemetry
 from vehicle_sim.autopilot import AutopilotParams
@@ -535,6 +535,9 @@ def run_vehicle_cli(
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
+    # a vehicle's zenoh traffic is light: one worker thread, not seven (a
+    # fleet of processes on two cores holds real time this way)
+    use_single_worker_runtime()
     try:
         proc = VehicleProcess(
             vid,
