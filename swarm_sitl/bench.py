@@ -238,6 +238,54 @@ def fleet_scenario_text(n: int, duration_s: float) -> str:
     return "\n".join(lines) + "\n"
 
 
+class SleepProbe:
+    """A 100 Hz sleep loop on a thread of the (otherwise waiting) bench
+    process: how late it wakes over the mission is how late the machine woke
+    an idle loop then (scheduling, and the hypervisor on a VM), beside which
+    a vehicle's clock lag can be read.
+
+        with SleepProbe() as probe:
+            ...  # probe.start_window() when the mission starts
+        probe.worst_late_ms(duration_s)
+    """
+
+    def __init__(self, period_s: float = 0.01) -> None:
+        import threading
+
+        self.period_s = period_s
+        self.samples: list[tuple[float, float]] = []
+        """(monotonic wake-up time [s], lateness [ms])."""
+        self.window_start_s: float | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="sleep-probe", daemon=True)
+
+    def _run(self) -> None:
+        due = time.monotonic() + self.period_s
+        while not self._stop.is_set():
+            time.sleep(max(0.0, due - time.monotonic()))
+            now = time.monotonic()
+            self.samples.append((now, (now - due) * 1000.0))
+            due = max(due + self.period_s, now)  # no catch-up burst
+
+    def start_window(self) -> None:
+        self.window_start_s = time.monotonic()
+
+    def worst_late_ms(self, duration_s: float) -> float:
+        """The worst lateness within `duration_s` of the window's start (NaN: no window)."""
+        t0 = self.window_start_s
+        if t0 is None:
+            return math.nan
+        return max((late for t, late in self.samples if t0 <= t <= t0 + duration_s), default=0.0)
+
+    def __enter__(self) -> SleepProbe:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
 def bench_realtime_scaling(
     sizes: tuple[int, ...] = (4, 8, 16, 24, 32),
     duration_s: float = 15.0,
@@ -274,27 +322,37 @@ def bench_realtime_scaling(
             path.write_text(fleet_scenario_text(n, duration_s))
             out = Path(tmp) / "out"
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
-            done = subprocess.run(
-                [
-                    *cli_command(),
-                    "launch",
-                    str(path),
-                    "--clock",
-                    "realtime",
-                    "--out",
-                    str(out),
-                    "--port-offset",
-                    str(free_port_offset(n)),
-                    "--no-web",
-                ],
-                capture_output=True,
-                text=True,
-            )
+            probe = SleepProbe()
+            cmd = [
+                *cli_command(),
+                "launch",
+                str(path),
+                "--clock",
+                "realtime",
+                "--out",
+                str(out),
+                "--port-offset",
+                str(free_port_offset(n)),
+                "--no-web",
+            ]
+            with (
+                probe,
+                subprocess.Popen(
+                    cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+                ) as proc,
+            ):
+                assert proc.stdout is not None
+                lines = []
+                for line in proc.stdout:  # the mission starts with this line
+                    if "armed in formation mode" in line:
+                        probe.start_window()
+                    lines.append(line)
+                returncode = proc.wait()
             after = resource.getrusage(resource.RUSAGE_CHILDREN)
-            if done.returncode != 0:
-                tail = (done.stderr or done.stdout).strip().splitlines()[-3:]
+            if returncode != 0:
+                tail = "".join(lines).strip().splitlines()[-3:]
                 con.print(
-                    f"{n} vehicles: the launch failed (exit {done.returncode}): {' / '.join(tail)}"
+                    f"{n} vehicles: the launch failed (exit {returncode}): {' / '.join(tail)}"
                 )
                 rows.append({"vehicles": n, "holds": 0.0, "failed": 1.0})
                 table.add_row(str(n), "-", "-", "-", "-", "-", "failed")
@@ -316,6 +374,7 @@ def bench_realtime_scaling(
                 else 100.0 * m["host_cpu_idle_fraction"]
             ),
         }
+        row["probe_late_ms"] = probe.worst_late_ms(duration_s)
         row["holds"] = float(row["rtf"] >= 0.99 and row["lag_ms"] <= 50.0)
         rows.append(row)
         table.add_row(
@@ -332,7 +391,8 @@ def bench_realtime_scaling(
         con.print(
             f"{n} vehicles: RTF {row['rtf']:.3f}, worst lag {row['lag_ms']:.0f} ms, "
             f"CPU/vehicle {row['cpu_per_vehicle_pct']:.1f} % "
-            f"(mission {row['mission_cpu_per_vehicle_pct']:.1f} %)"
+            f"(mission {row['mission_cpu_per_vehicle_pct']:.1f} %); an idle 100 Hz "
+            f"sleep loop beside it woke up to {row['probe_late_ms']:.0f} ms late"
         )
     con.print(table)
     con.print(
