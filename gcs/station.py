@@ -54,6 +54,23 @@ formation data is a CPU burst of a few ms in every vehicle at once, and the
 fleet's clocks must have caught up before the mission clock starts."""
 
 
+def initial_poses(scn: Scenario) -> payloads.ObstaclePoses:
+    """Every obstacle's motion at mission time 0, as the world publishes it."""
+    return payloads.ObstaclePoses(
+        t_s=0.0,
+        poses=tuple(
+            payloads.ObstaclePose(
+                name=ob.name,
+                pos_enu_m=ob.motion.pos0_enu_m,
+                vel_enu_mps=ob.motion.vel_enu_mps,
+                yaw_rad=ob.motion.yaw0_rad,
+                yaw_rate_radps=ob.motion.yaw_rate_radps,
+            )
+            for ob in scn.obstacles
+        ),
+    )
+
+
 def freeze_startup_heap() -> None:
     """Move the start-up heap out of the garbage collector's reach (gc.freeze):
     a full collection of it takes tens of ms, a stall in the mission loop."""
@@ -262,23 +279,7 @@ class GroundStation:
                     payloads.obstacle_mesh_from_arrays(ob.name, ob.vertices_m, ob.faces)
                 )
             )
-        self.pubs["poses"].put(
-            payloads.encode(
-                payloads.ObstaclePoses(
-                    t_s=0.0,
-                    poses=tuple(
-                        payloads.ObstaclePose(
-                            name=ob.name,
-                            pos_enu_m=ob.motion.pos0_enu_m,
-                            vel_enu_mps=ob.motion.vel_enu_mps,
-                            yaw_rad=ob.motion.yaw0_rad,
-                            yaw_rate_radps=ob.motion.yaw_rate_radps,
-                        )
-                        for ob in scn.obstacles
-                    ),
-                )
-            )
-        )
+        self.pubs["poses"].put(payloads.encode(initial_poses(scn)))
 
     def _leader_payload(self, t_s: float) -> payloads.LeaderState:
         ls = self.scenario.leader.at(t_s)

@@ -205,6 +205,7 @@ def test_the_world_may_arrive_in_any_order(
     """Meshes and poses before the scenario (a lossy link lost the first
     scenario message): the obstacles the control loop asked for meanwhile do
     not stay cached once the scenario names them."""
+    from gcs.station import initial_poses
     from vehicle_sim.scenario import load_scenario
 
     router, client = sessions
@@ -220,19 +221,7 @@ def test_the_world_may_arrive_in_any_order(
         )
         for o in scn.obstacles
     ]
-    poses = payloads.ObstaclePoses(
-        t_s=0.0,
-        poses=tuple(
-            payloads.ObstaclePose(
-                name=o.name,
-                pos_enu_m=o.motion.pos0_enu_m,
-                vel_enu_mps=o.motion.vel_enu_mps,
-                yaw_rad=o.motion.yaw0_rad,
-                yaw_rate_radps=o.motion.yaw_rate_radps,
-            )
-            for o in scn.obstacles
-        ),
-    )
+    poses = initial_poses(scn)  # as the ground station publishes them
     world = [*meshes, (keys.obstacle_poses(fleet), payloads.encode(poses))]
     _put_until(router, world, lambda: len(fl.meshes) == len(names) and fl.poses is not None, fl)
     assert fl.obstacles() == ()  # no scenario yet: it names no obstacle
