@@ -12,6 +12,7 @@ import math
 import os
 import platform
 import time
+from pathlib import Path
 
 import numpy as np
 from rich.console import Console
@@ -113,9 +114,6 @@ def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str,
     import json
     import subprocess
     import tempfile
-    from pathlib import Path
-
-    from protocol.ports import free_port_offset
 
     con = console or Console()
     con.print(f"[bold]swarm-sitl bench sitl[/] on {machine_description()}")
@@ -133,18 +131,7 @@ def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str,
         path = Path(tmp) / "bench.toml"
         path.write_text(text)
         out = Path(tmp) / "out"
-        cmd = [
-            *cli_command(),
-            "launch",
-            str(path),
-            "--clock",
-            "lockstep",
-            "--out",
-            str(out),
-            "--port-offset",
-            str(free_port_offset(scn.n_vehicles)),
-            "--no-web",  # the view's own cost is measured by bench_web below
-        ]
+        cmd = _launch_cmd(path, out, "lockstep", scn.n_vehicles)
         t0 = time.perf_counter()
         subprocess.run(cmd, check=True, capture_output=True)
         launch_s = time.perf_counter() - t0
@@ -238,6 +225,25 @@ def fleet_scenario_text(n: int, duration_s: float) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _launch_cmd(scenario: Path, out: Path, clock: str, n_vehicles: int) -> list[str]:
+    """A benchmark launch: this swarm-sitl, free ports, no web view (the view's
+    own cost is measured by bench_web)."""
+    from protocol.ports import free_port_offset
+
+    return [
+        *cli_command(),
+        "launch",
+        str(scenario),
+        "--clock",
+        clock,
+        "--out",
+        str(out),
+        "--port-offset",
+        str(free_port_offset(n_vehicles)),
+        "--no-web",
+    ]
+
+
 class SleepProbe:
     """A 100 Hz sleep loop on a thread of the (otherwise waiting) bench
     process: how late it wakes over the mission is how late the machine woke
@@ -297,9 +303,6 @@ def bench_realtime_scaling(
     import resource
     import subprocess
     import tempfile
-    from pathlib import Path
-
-    from protocol.ports import free_port_offset
 
     con = console or Console()
     rows = []
@@ -322,21 +325,9 @@ def bench_realtime_scaling(
             path.write_text(fleet_scenario_text(n, duration_s))
             out = Path(tmp) / "out"
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
-            probe = SleepProbe()
-            cmd = [
-                *cli_command(),
-                "launch",
-                str(path),
-                "--clock",
-                "realtime",
-                "--out",
-                str(out),
-                "--port-offset",
-                str(free_port_offset(n)),
-                "--no-web",
-            ]
+            cmd = _launch_cmd(path, out, "realtime", n)
             with (
-                probe,
+                SleepProbe() as probe,
                 subprocess.Popen(
                     cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
                 ) as proc,
@@ -424,7 +415,6 @@ def bench_web(
     import tempfile
     import threading
     import tomllib
-    from pathlib import Path
 
     import msgspec
     from websockets.sync.client import connect

@@ -168,10 +168,13 @@ def stop_process(proc: subprocess.Popen[Any], timeout_s: float = 30.0) -> None:
 
 
 @contextmanager
-def child_process(args: list[str], log: Path) -> Iterator[subprocess.Popen[bytes]]:
-    """A child process (output to `log`), terminated and reaped however the test ends."""
+def child_process(
+    args: list[str], log: Path, env: dict[str, str] | None = None
+) -> Iterator[subprocess.Popen[bytes]]:
+    """A child process (output to `log`; `env`: its environment, None this
+    one's), terminated and reaped however the test ends."""
     with log.open("wb") as out:
-        proc = subprocess.Popen(args, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT)
+        proc = subprocess.Popen(args, cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT)
         try:
             yield proc
         finally:

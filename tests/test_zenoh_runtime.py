@@ -5,13 +5,12 @@ ZENOH_RUNTIME of the user's is left as it is."""
 from __future__ import annotations
 
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
-from sitl import CLI, ROOT
+from sitl import CLI, child_process
 
 from protocol.ports import PortPlan, free_port_offset
 from protocol.session import (
@@ -52,23 +51,20 @@ def _threads_once_connected(env: dict[str, str], tmp_path: Path) -> list[str]:
     offset = free_port_offset(1)
     plan = PortPlan(offset)
     router = open_session(router_config([plan.zenoh_endpoint]))
-    log = (tmp_path / "vehicle.log").open("wb")
+    log = tmp_path / "vehicle.log"
     args = [*CLI, "vehicle", "--id", "1", "--port-offset", str(offset), "--fleet", f"zr{offset}"]
-    proc = subprocess.Popen(args, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)
     try:
-        deadline = time.monotonic() + 60.0
-        # its start line, which names the zenoh endpoint, follows the session's opening
-        while f"zenoh {plan.zenoh_endpoint}" not in (tmp_path / "vehicle.log").read_text():
-            assert proc.poll() is None, (tmp_path / "vehicle.log").read_text()
-            assert time.monotonic() < deadline, "the vehicle did not start"
-            time.sleep(0.1)
-        time.sleep(1.0)  # its runtime's threads are all started by now
-        assert proc.poll() is None, (tmp_path / "vehicle.log").read_text()
-        return _zenoh_threads(proc.pid)
+        with child_process(args, log, env) as proc:
+            deadline = time.monotonic() + 60.0
+            # its start line, which names the zenoh endpoint, follows the session's opening
+            while f"zenoh {plan.zenoh_endpoint}" not in log.read_text():
+                assert proc.poll() is None, log.read_text()
+                assert time.monotonic() < deadline, "the vehicle did not start"
+                time.sleep(0.1)
+            time.sleep(1.0)  # its runtime's threads are all started by now
+            assert proc.poll() is None, log.read_text()
+            return _zenoh_threads(proc.pid)
     finally:
-        proc.terminate()
-        proc.wait(timeout=15)
-        log.close()
         router.close()
 
 
