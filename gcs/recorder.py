@@ -9,7 +9,8 @@ Per sample and vehicle: LOCAL_POSITION_NED (position and velocity, about the
 fleet origin), ATTITUDE_QUATERNION, and two NAMED_VALUE / DEBUG_VECT messages
 the vehicles send for the formation: `FORM_AVD` (bit 0 avoiding, bit 1 within
 r_u of a vehicle, bit 2 within r_o of an obstacle, merged since the previous
-sample) and `DHAT` (the translational disturbance estimate, m/s^2, ENU).
+sample; sent only for a sample with a flag set, so a sample without one has
+none) and `DHAT` (the translational disturbance estimate, m/s^2, ENU).
 """
 
 from __future__ import annotations

@@ -474,9 +474,12 @@ class VehicleProcess(ClockLoops):
             if gcs_every and self.tick % gcs_every == 0:  # formation telemetry, beside each sample
                 t_ms = round(self.t_s * 1000.0)
                 dh = self.state.vehicle.position.dist_hat_mps2
-                batch.append(
-                    m.MAVLink_named_value_int_message(t_ms, b"FORM_AVD", self.flags_since_sample)
-                )
+                if self.flags_since_sample:  # a sample without FORM_AVD has no flag set
+                    batch.append(
+                        m.MAVLink_named_value_int_message(
+                            t_ms, b"FORM_AVD", self.flags_since_sample
+                        )
+                    )
                 batch.append(m.MAVLink_debug_vect_message(b"DHAT", t_ms * 1000, *dh))
                 self.flags_since_sample = 0
             if batch:

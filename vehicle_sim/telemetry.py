@@ -66,14 +66,17 @@ DEFAULT_INTERVALS_S: dict[str, float] = {
 
 GCS_LINK_INTERVALS_S: dict[str, float] = {
     **DEFAULT_INTERVALS_S,
-    "ATTITUDE": 0.1,
-    "GLOBAL_POSITION_INT": 0.1,
+    "EXTENDED_SYS_STATE": 1.0,
+    "ATTITUDE": 0.25,
+    "GLOBAL_POSITION_INT": 0.25,
     "GPS_RAW_INT": 1.0,
 }
 """The ground-station link's streams: what our ground station records at the
 sample rate (LOCAL_POSITION_NED, ATTITUDE_QUATERNION, 50 Hz) and the rest at
-display rates; fewer datagrams per tick keep lockstep fast and large fleets in
-real time. SET_MESSAGE_INTERVAL on that link changes them like on any other."""
+display and log rates (4 Hz and slower); every message is packed by the vehicle
+and parsed by the ground station, about 30 µs each on a busy host, so fewer of
+them keep lockstep fast and large fleets in real time. SET_MESSAGE_INTERVAL on
+that link changes them like on any other."""
 
 # sensors we simulate as present, enabled and healthy
 _SENSORS = (
