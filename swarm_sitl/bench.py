@@ -161,14 +161,18 @@ def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str,
     )
     con.print(table)
     sizes = (4, 16) if quick else (4, 8, 16, 24, 32)
-    rows = bench_realtime_scaling(sizes, 10.0 if quick else 15.0, con)
-    holding = [r for r in rows if r["holds"]]
-    best = max(holding, key=lambda r: r["vehicles"]) if holding else None
+    runs = 1 if quick else 3
+    rows = bench_realtime_scaling(sizes, 10.0 if quick else 15.0, con, runs=runs)
+    best = largest_holding(rows)
     if best is None:
         con.print("Largest swarm that holds real time: none of the sizes tried.")
     else:
+        n = best["vehicles"]
+        runs_of = [r for r in rows if r["vehicles"] == n]
+        held = sum(int(r["holds"]) for r in runs_of)
         con.print(
-            f"Largest swarm that holds real time: {best['vehicles']:.0f} vehicles, "
+            f"Largest swarm that holds real time: {n:.0f} vehicles "
+            f"(held in {held} of {len(runs_of)} runs; figures of its worst holding run), "
             f"CPU {best['cpu_per_vehicle_pct']:.1f} % of a core per vehicle "
             f"({best['mission_cpu_per_vehicle_pct']:.1f} % during the mission), leader latency "
             f"p50 {best['p50_ms']:.1f} ms / p99 {best['p99_ms']:.1f} ms."
@@ -187,6 +191,16 @@ def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str,
         "largest_realtime": best["vehicles"] if best is not None else 0,
         "web": web,
     }
+
+
+def largest_holding(rows: list[dict[str, float]]) -> dict[str, float] | None:
+    """Of the largest size that holds, its holding run with the worst clock lag
+    (None: no size holds)."""
+    held = [r for r in rows if r.get("size_holds", r["holds"]) and r["holds"]]
+    if not held:
+        return None
+    n = max(r["vehicles"] for r in held)
+    return max((r for r in held if r["vehicles"] == n), key=lambda r: r["lag_ms"])
 
 
 def fleet_scenario_text(n: int, duration_s: float) -> str:
@@ -292,20 +306,88 @@ class SleepProbe:
         self._thread.join()
 
 
-def bench_realtime_scaling(
-    sizes: tuple[int, ...] = (4, 8, 16, 24, 32),
-    duration_s: float = 15.0,
-    console: Console | None = None,
-) -> list[dict[str, float]]:
-    """Real-time launches of growing fleets: real-time factor, worst clock lag,
-    leader latency and CPU per vehicle; 'holds' = RTF >= 0.99 and lag <= 50 ms."""
+def size_verdict(holds: list[bool], runs: int) -> bool | None:
+    """Whether a fleet size holds real time after the runs so far: it holds
+    when a majority of `runs` launches held (True), not when a majority missed
+    (False); None while that is undecided. One run decides a single-run size;
+    with three, two equal results do. A host's stall in one run (a VM's vCPU
+    not scheduled for 100 ms) neither makes nor breaks a size alone."""
+    need = runs // 2 + 1
+    if sum(holds) >= need:
+        return True
+    if len(holds) - sum(holds) >= need or len(holds) >= runs:
+        return False
+    return None
+
+
+def _realtime_run(n: int, duration_s: float) -> tuple[dict[str, float], str]:
+    """One real-time launch of an n-vehicle line formation: its row (RTF, worst
+    clock lag, leader latency, CPU per vehicle, host idle, the sleep probe's
+    lateness and whether it held), or a failed row and the launch's last lines."""
     import json
     import resource
     import subprocess
     import tempfile
 
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"fleet-{n}.toml"
+        path.write_text(fleet_scenario_text(n, duration_s))
+        out = Path(tmp) / "out"
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cmd = _launch_cmd(path, out, "realtime", n)
+        with (
+            SleepProbe() as probe,
+            subprocess.Popen(
+                cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+            ) as proc,
+        ):
+            assert proc.stdout is not None
+            lines = []
+            for line in proc.stdout:  # the mission starts with this line
+                if "armed in formation mode" in line:
+                    probe.start_window()
+                lines.append(line)
+            returncode = proc.wait()
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        if returncode != 0:
+            tail = "".join(lines).strip().splitlines()[-3:]
+            return {"vehicles": n, "holds": 0.0, "failed": 1.0}, (
+                f"exit {returncode}: {' / '.join(tail)}"
+            )
+        m = json.loads((out / "metrics.json").read_text())
+    cpu_s = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    row = {
+        "vehicles": n,
+        "rtf": m["real_time_factor"],
+        "lag_ms": m["max_clock_lag_ms"],
+        "p50_ms": m["leader_latency_p50_ms"],
+        "p99_ms": m["leader_latency_p99_ms"],
+        "cpu_per_vehicle_pct": 100.0 * cpu_s / m["wall_time_s"] / n,
+        "mission_cpu_per_vehicle_pct": m.get("vehicle_cpu_mean_pct", math.nan),
+        "host_idle_pct": (
+            math.nan
+            if m.get("host_cpu_idle_fraction") is None
+            else 100.0 * m["host_cpu_idle_fraction"]
+        ),
+        "probe_late_ms": probe.worst_late_ms(duration_s),
+    }
+    row["holds"] = float(row["rtf"] >= 0.99 and row["lag_ms"] <= 50.0)
+    return row, ""
+
+
+def bench_realtime_scaling(
+    sizes: tuple[int, ...] = (4, 8, 16, 24, 32),
+    duration_s: float = 15.0,
+    console: Console | None = None,
+    runs: int = 1,
+) -> list[dict[str, float]]:
+    """Real-time launches of growing fleets: real-time factor, worst clock lag,
+    leader latency and CPU per vehicle; a run holds when RTF >= 0.99 and its
+    worst lag <= 50 ms. Each size is launched until `size_verdict` over `runs`
+    decides it; every run is a row, with `size_holds` (the size's verdict) and
+    `run` (1, 2, ...)."""
     con = console or Console()
-    rows = []
+    rows: list[dict[str, float]] = []
     table = Table(title=f"real-time launches, {duration_s:.0f} s each")
     for col in (  # short headers: nine columns in an 80-column terminal
         "vehicles",
@@ -320,71 +402,44 @@ def bench_realtime_scaling(
     ):
         table.add_column(col, justify="right")
     for n in sizes:
-        with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / f"fleet-{n}.toml"
-            path.write_text(fleet_scenario_text(n, duration_s))
-            out = Path(tmp) / "out"
-            before = resource.getrusage(resource.RUSAGE_CHILDREN)
-            cmd = _launch_cmd(path, out, "realtime", n)
-            with (
-                SleepProbe() as probe,
-                subprocess.Popen(
-                    cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
-                ) as proc,
-            ):
-                assert proc.stdout is not None
-                lines = []
-                for line in proc.stdout:  # the mission starts with this line
-                    if "armed in formation mode" in line:
-                        probe.start_window()
-                    lines.append(line)
-                returncode = proc.wait()
-            after = resource.getrusage(resource.RUSAGE_CHILDREN)
-            if returncode != 0:
-                tail = "".join(lines).strip().splitlines()[-3:]
-                con.print(
-                    f"{n} vehicles: the launch failed (exit {returncode}): {' / '.join(tail)}"
-                )
-                rows.append({"vehicles": n, "holds": 0.0, "failed": 1.0})
-                table.add_row(str(n), "-", "-", "-", "-", "-", "failed")
+        size_rows: list[dict[str, float]] = []
+        verdict: bool | None = None
+        while verdict is None:
+            row, failure = _realtime_run(n, duration_s)
+            row["run"] = float(len(size_rows) + 1)
+            size_rows.append(row)
+            verdict = size_verdict([bool(r["holds"]) for r in size_rows], runs)
+            if failure:
+                con.print(f"{n} vehicles: the launch failed ({failure})")
+                table.add_row(str(n), "-", "-", "-", "-", "-", "-", "-", "failed")
                 continue
-            m = json.loads((out / "metrics.json").read_text())
-        cpu_s = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-        wall = m["wall_time_s"]
-        row = {
-            "vehicles": n,
-            "rtf": m["real_time_factor"],
-            "lag_ms": m["max_clock_lag_ms"],
-            "p50_ms": m["leader_latency_p50_ms"],
-            "p99_ms": m["leader_latency_p99_ms"],
-            "cpu_per_vehicle_pct": 100.0 * cpu_s / wall / n,
-            "mission_cpu_per_vehicle_pct": m.get("vehicle_cpu_mean_pct", math.nan),
-            "host_idle_pct": (
-                math.nan
-                if m.get("host_cpu_idle_fraction") is None
-                else 100.0 * m["host_cpu_idle_fraction"]
-            ),
-        }
-        row["probe_late_ms"] = probe.worst_late_ms(duration_s)
-        row["holds"] = float(row["rtf"] >= 0.99 and row["lag_ms"] <= 50.0)
-        rows.append(row)
-        table.add_row(
-            str(n),
-            f"{row['rtf']:.3f}",
-            f"{row['lag_ms']:.0f}",
-            f"{row['p50_ms']:.1f}",
-            f"{row['p99_ms']:.1f}",
-            f"{row['cpu_per_vehicle_pct']:.1f}",
-            f"{row['mission_cpu_per_vehicle_pct']:.1f}",
-            f"{row['host_idle_pct']:.0f}",
-            "yes" if row["holds"] else "no",
-        )
-        con.print(
-            f"{n} vehicles: RTF {row['rtf']:.3f}, worst lag {row['lag_ms']:.0f} ms, "
-            f"CPU/vehicle {row['cpu_per_vehicle_pct']:.1f} % "
-            f"(mission {row['mission_cpu_per_vehicle_pct']:.1f} %); an idle 100 Hz "
-            f"sleep loop beside it woke up to {row['probe_late_ms']:.0f} ms late"
-        )
+            table.add_row(
+                str(n),
+                f"{row['rtf']:.3f}",
+                f"{row['lag_ms']:.0f}",
+                f"{row['p50_ms']:.1f}",
+                f"{row['p99_ms']:.1f}",
+                f"{row['cpu_per_vehicle_pct']:.1f}",
+                f"{row['mission_cpu_per_vehicle_pct']:.1f}",
+                f"{row['host_idle_pct']:.0f}",
+                "yes" if row["holds"] else "no",
+            )
+            con.print(
+                f"{n} vehicles{f' (run {len(size_rows)})' if runs > 1 else ''}: "
+                f"RTF {row['rtf']:.3f}, worst lag {row['lag_ms']:.0f} ms, "
+                f"CPU/vehicle {row['cpu_per_vehicle_pct']:.1f} % "
+                f"(mission {row['mission_cpu_per_vehicle_pct']:.1f} %); an idle 100 Hz "
+                f"sleep loop beside it woke up to {row['probe_late_ms']:.0f} ms late"
+            )
+        for row in size_rows:
+            row["size_holds"] = float(bool(verdict))
+        if runs > 1:
+            held = sum(int(r["holds"]) for r in size_rows)
+            con.print(
+                f"{n} vehicles {'hold' if verdict else 'do not hold'} real time: "
+                f"held in {held} of {len(size_rows)} runs"
+            )
+        rows += size_rows
     con.print(table)
     con.print(
         "lag: the worst vehicle clock lag; p50/p99: leader-to-vehicle zenoh latency "
@@ -392,6 +447,12 @@ def bench_realtime_scaling(
         "station's share) per vehicle, % of a core; flying: each vehicle process's "
         "own over the mission, as it reports it (mean); idle: the whole machine's "
         "idle CPU share over the mission."
+        + (
+            f" A size holds when a majority of {runs} runs held; it is launched "
+            "until that is decided."
+            if runs > 1
+            else ""
+        )
     )
     return rows
 

@@ -10,7 +10,7 @@ import time
 
 from rich.console import Console
 
-from swarm_sitl.bench import SleepProbe, bench_realtime_scaling
+from swarm_sitl.bench import SleepProbe, bench_realtime_scaling, largest_holding, size_verdict
 
 
 def test_the_probe_reports_only_the_missions_window() -> None:
@@ -22,6 +22,35 @@ def test_the_probe_reports_only_the_missions_window() -> None:
     assert probe.worst_late_ms(1.0) == 7.0  # start-up before, landing after: left out
 
 
+def test_a_size_holds_on_a_majority_of_its_runs_and_stops_once_decided() -> None:
+    assert size_verdict([], 3) is None
+    assert size_verdict([True], 3) is None
+    assert size_verdict([True, True], 3) is True  # the third run cannot change it
+    assert size_verdict([False, False], 3) is False
+    assert size_verdict([True, False], 3) is None
+    assert size_verdict([True, False, True], 3) is True
+    assert size_verdict([False, True, False], 3) is False
+    assert size_verdict([True], 1) is True and size_verdict([False], 1) is False
+
+
+def test_the_largest_holding_size_is_reported_by_its_worst_holding_run() -> None:
+    def row(n: int, lag_ms: float, holds: bool, size_holds: bool) -> dict[str, float]:
+        return {"vehicles": n, "lag_ms": lag_ms, "holds": holds, "size_holds": size_holds}
+
+    rows = [
+        row(16, 20.0, True, True),
+        row(32, 30.0, True, True),
+        row(32, 90.0, False, True),  # the miss is not the figure of a holding size
+        row(32, 41.0, True, True),
+        row(40, 35.0, True, False),  # held once, missed twice: 40 does not hold
+        row(40, 60.0, False, False),
+        row(40, 70.0, False, False),
+    ]
+    best = largest_holding(rows)
+    assert best is not None and best["vehicles"] == 32 and best["lag_ms"] == 41.0
+    assert largest_holding([row(4, 80.0, False, False)]) is None
+
+
 def test_a_real_time_row_is_measured_on_a_real_launch() -> None:
     out = io.StringIO()
     rows = bench_realtime_scaling(sizes=(2,), duration_s=4.0, console=Console(file=out, width=120))
@@ -31,3 +60,4 @@ def test_a_real_time_row_is_measured_on_a_real_launch() -> None:
         assert math.isfinite(row[key]) and row[key] >= 0.0, (key, row[key])
     assert 0.5 < row["rtf"] < 1.5
     assert "sleep loop beside it woke up to" in " ".join(out.getvalue().split())
+    assert row["run"] == 1.0 and row["size_holds"] == row["holds"]
