@@ -162,6 +162,11 @@ class GroundStation:
         self.speed = 1.0
         self._next_leader_s = 0.0
         self.leader_period_s = 0.02  # 50 Hz
+        self._next_proximity_s = 0.0
+        self.proximity_period_s = 0.04
+        """25 Hz, a rate of onboard relative sensing (UWB, vision) for which the
+        feed stands in: a fleet-wide message to every vehicle, at 32 vehicles
+        800 fewer deliveries and decodes a second than at the leader's rate."""
 
     # --- inputs ---------------------------------------------------------------
     def _on_mavlink(self, sysid: int, msg: Any) -> None:
@@ -420,6 +425,9 @@ class GroundStation:
                 )
             )
         )
+        if t < self._next_proximity_s:
+            return
+        self._next_proximity_s = (int(t / self.proximity_period_s) + 1) * self.proximity_period_s
         latest = {
             v: max(ticks.items())[1]
             for v, ticks in self.states.items()
@@ -432,7 +440,8 @@ class GroundStation:
         self, speed: float = 1.0, progress: Callable[[float], None] | None = None
     ) -> None:
         """Real time: the mission clock runs on the wall clock (scaled by speed);
-        the leader and the proximity feed go out at 50 Hz of mission time."""
+        the leader goes out at 50 Hz and the proximity feed at 25 Hz of mission
+        time."""
         scn = self.scenario
         n = scn.n_vehicles
         self.speed = speed
