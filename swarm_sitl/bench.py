@@ -168,11 +168,10 @@ def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str,
         con.print("Largest swarm that holds real time: none of the sizes tried.")
     else:
         n = best["vehicles"]
-        runs_of = [r for r in rows if r["vehicles"] == n]
-        held = sum(int(r["holds"]) for r in runs_of)
+        tally = _tally([r for r in rows if r["vehicles"] == n])
         con.print(
             f"Largest swarm that holds real time: {n:.0f} vehicles "
-            f"(held in {held} of {len(runs_of)} runs; figures of its worst holding run), "
+            f"({tally}; figures of its worst holding run), "
             f"CPU {best['cpu_per_vehicle_pct']:.1f} % of a core per vehicle "
             f"({best['mission_cpu_per_vehicle_pct']:.1f} % during the mission), leader latency "
             f"p50 {best['p50_ms']:.1f} ms / p99 {best['p99_ms']:.1f} ms."
@@ -193,10 +192,24 @@ def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str,
     }
 
 
+def _tally(size_rows: list[dict[str, float]]) -> str:
+    """'held in k of m runs' (+ the launches the host's stalls voided)."""
+    counted = [r for r in size_rows if not r.get("host_stall")]
+    held = sum(int(r["holds"]) for r in counted)
+    stalls = len(size_rows) - len(counted)
+    return f"held in {held} of {len(counted)} runs" + (
+        f", {stalls} more launched when the host stalled" if stalls else ""
+    )
+
+
 def largest_holding(rows: list[dict[str, float]]) -> dict[str, float] | None:
     """Of the largest size that holds, its holding run with the worst clock lag
     (None: no size holds)."""
-    held = [r for r in rows if r.get("size_holds", r["holds"]) and r["holds"]]
+    held = [
+        r
+        for r in rows
+        if r.get("size_holds", r["holds"]) and r["holds"] and not r.get("host_stall")
+    ]
     if not held:
         return None
     n = max(r["vehicles"] for r in held)
@@ -306,16 +319,26 @@ class SleepProbe:
         self._thread.join()
 
 
-def size_verdict(holds: list[bool], runs: int) -> bool | None:
-    """Whether a fleet size holds real time after the runs so far: it holds
-    when a majority of `runs` launches held (True), not when a majority missed
-    (False); None while that is undecided. One run decides a single-run size;
-    with three, two equal results do. A host's stall in one run (a VM's vCPU
-    not scheduled for 100 ms) neither makes nor breaks a size alone."""
+HOST_STALL_MS = 50.0
+"""A run during which the bench's idle sleep loop woke more than this late
+(the real-time lag bound) saw the host stall: it cannot tell whether the fleet
+holds, and is shown but not counted."""
+MAX_LAUNCHES_PER_RUN = 2
+"""Launches allowed per counted run of a size (host stalls are launched again)."""
+
+
+def size_verdict(holds: list[bool], runs: int, launches: int = 0) -> bool | None:
+    """Whether a fleet size holds real time after the counted runs so far
+    (`holds`, without the host's stalls) and `launches` in all: it holds when a
+    majority of `runs` counted runs held (True), not when a majority missed or
+    the launches ran out first (False); None while that is undecided. One run
+    decides a single-run size; with three, two equal results do."""
     need = runs // 2 + 1
     if sum(holds) >= need:
         return True
     if len(holds) - sum(holds) >= need or len(holds) >= runs:
+        return False
+    if launches >= MAX_LAUNCHES_PER_RUN * runs:
         return False
     return None
 
@@ -372,6 +395,7 @@ def _realtime_run(n: int, duration_s: float) -> tuple[dict[str, float], str]:
         "probe_late_ms": probe.worst_late_ms(duration_s),
     }
     row["holds"] = float(row["rtf"] >= 0.99 and row["lag_ms"] <= 50.0)
+    row["host_stall"] = float(row["probe_late_ms"] > HOST_STALL_MS)
     return row, ""
 
 
@@ -384,8 +408,9 @@ def bench_realtime_scaling(
     """Real-time launches of growing fleets: real-time factor, worst clock lag,
     leader latency and CPU per vehicle; a run holds when RTF >= 0.99 and its
     worst lag <= 50 ms. Each size is launched until `size_verdict` over `runs`
-    decides it; every run is a row, with `size_holds` (the size's verdict) and
-    `run` (1, 2, ...)."""
+    decides it, a run in which the host stalled (`host_stall`, see
+    HOST_STALL_MS) not counted; every launch is a row, with `size_holds` (the
+    size's verdict) and `run` (1, 2, ...)."""
     con = console or Console()
     rows: list[dict[str, float]] = []
     table = Table(title=f"real-time launches, {duration_s:.0f} s each")
@@ -408,7 +433,8 @@ def bench_realtime_scaling(
             row, failure = _realtime_run(n, duration_s)
             row["run"] = float(len(size_rows) + 1)
             size_rows.append(row)
-            verdict = size_verdict([bool(r["holds"]) for r in size_rows], runs)
+            counted = [bool(r["holds"]) for r in size_rows if not r.get("host_stall")]
+            verdict = size_verdict(counted, runs, len(size_rows))
             if failure:
                 con.print(f"{n} vehicles: the launch failed ({failure})")
                 table.add_row(str(n), "-", "-", "-", "-", "-", "-", "-", "failed")
@@ -422,7 +448,7 @@ def bench_realtime_scaling(
                 f"{row['cpu_per_vehicle_pct']:.1f}",
                 f"{row['mission_cpu_per_vehicle_pct']:.1f}",
                 f"{row['host_idle_pct']:.0f}",
-                "yes" if row["holds"] else "no",
+                "stall" if row["host_stall"] else "yes" if row["holds"] else "no",
             )
             con.print(
                 f"{n} vehicles{f' (run {len(size_rows)})' if runs > 1 else ''}: "
@@ -430,14 +456,13 @@ def bench_realtime_scaling(
                 f"CPU/vehicle {row['cpu_per_vehicle_pct']:.1f} % "
                 f"(mission {row['mission_cpu_per_vehicle_pct']:.1f} %); an idle 100 Hz "
                 f"sleep loop beside it woke up to {row['probe_late_ms']:.0f} ms late"
+                + (" (the host stalled: not counted)" if row["host_stall"] else "")
             )
         for row in size_rows:
             row["size_holds"] = float(bool(verdict))
         if runs > 1:
-            held = sum(int(r["holds"]) for r in size_rows)
             con.print(
-                f"{n} vehicles {'hold' if verdict else 'do not hold'} real time: "
-                f"held in {held} of {len(size_rows)} runs"
+                f"{n} vehicles {'hold' if verdict else 'do not hold'} real time: {_tally(size_rows)}"
             )
         rows += size_rows
     con.print(table)
@@ -448,8 +473,10 @@ def bench_realtime_scaling(
         "own over the mission, as it reports it (mean); idle: the whole machine's "
         "idle CPU share over the mission."
         + (
-            f" A size holds when a majority of {runs} runs held; it is launched "
-            "until that is decided."
+            f" A size holds when a majority of {runs} counted runs held; it is "
+            "launched until that is decided. 'stall': the bench's idle 100 Hz sleep "
+            f"loop woke over {HOST_STALL_MS:.0f} ms late in that run (the host, not "
+            "the fleet), which is launched again and not counted."
             if runs > 1
             else ""
         )

@@ -10,7 +10,13 @@ import time
 
 from rich.console import Console
 
-from swarm_sitl.bench import SleepProbe, bench_realtime_scaling, largest_holding, size_verdict
+from swarm_sitl.bench import (
+    SleepProbe,
+    _tally,
+    bench_realtime_scaling,
+    largest_holding,
+    size_verdict,
+)
 
 
 def test_the_probe_reports_only_the_missions_window() -> None:
@@ -31,6 +37,25 @@ def test_a_size_holds_on_a_majority_of_its_runs_and_stops_once_decided() -> None
     assert size_verdict([True, False, True], 3) is True
     assert size_verdict([False, True, False], 3) is False
     assert size_verdict([True], 1) is True and size_verdict([False], 1) is False
+    # the host's stalls are launched again, not counted, up to twice the runs
+    assert size_verdict([True], 3, launches=5) is None
+    assert size_verdict([True], 3, launches=6) is False
+    assert size_verdict([True, True], 3, launches=6) is True
+
+
+def test_a_run_in_which_the_host_stalled_is_shown_but_not_counted() -> None:
+    def row(lag_ms: float, holds: bool, stall: bool) -> dict[str, float]:
+        return {"vehicles": 32, "lag_ms": lag_ms, "holds": holds, "host_stall": stall}
+
+    rows = [row(23.0, True, False), row(244.0, False, True), row(30.0, True, False)]
+    assert _tally(rows) == "held in 2 of 2 runs, 1 more launched when the host stalled"
+    assert _tally(rows[:1]) == "held in 1 of 1 runs"
+    for r in rows:
+        r["size_holds"] = True
+    stalled_but_fine = row(49.0, True, True)  # a holding figure from a stalled run is not used
+    stalled_but_fine["size_holds"] = True
+    best = largest_holding([*rows, stalled_but_fine])
+    assert best is not None and best["lag_ms"] == 30.0
 
 
 def test_the_largest_holding_size_is_reported_by_its_worst_holding_run() -> None:
@@ -54,10 +79,11 @@ def test_the_largest_holding_size_is_reported_by_its_worst_holding_run() -> None
 def test_a_real_time_row_is_measured_on_a_real_launch() -> None:
     out = io.StringIO()
     rows = bench_realtime_scaling(sizes=(2,), duration_s=4.0, console=Console(file=out, width=120))
-    (row,) = rows
+    row = rows[0]
+    assert len(rows) == 1 + int(row.get("host_stall", 0.0))  # a stalled run is launched again
     assert "failed" not in row, out.getvalue()
     for key in ("rtf", "lag_ms", "p50_ms", "p99_ms", "cpu_per_vehicle_pct", "probe_late_ms"):
         assert math.isfinite(row[key]) and row[key] >= 0.0, (key, row[key])
     assert 0.5 < row["rtf"] < 1.5
     assert "sleep loop beside it woke up to" in " ".join(out.getvalue().split())
-    assert row["run"] == 1.0 and row["size_holds"] == row["holds"]
+    assert row["run"] == 1.0 and row["host_stall"] == float(row["probe_late_ms"] > 50.0)
