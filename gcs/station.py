@@ -71,6 +71,11 @@ def initial_poses(scn: Scenario) -> payloads.ObstaclePoses:
     )
 
 
+def _next_on_grid_s(t_s: float, period_s: float) -> float:
+    """The first multiple of `period_s` after `t_s` (a feed's next due time)."""
+    return (int(t_s / period_s) + 1) * period_s
+
+
 def freeze_startup_heap() -> None:
     """Move the start-up heap out of the garbage collector's reach (gc.freeze):
     a full collection of it takes tens of ms, a stall in the mission loop."""
@@ -186,7 +191,7 @@ class GroundStation:
 
     def poll(self) -> None:
         if self.mission_t0 is not None:
-            self._publish_leader_if_due()
+            self._publish_feeds_if_due()
         self.hub.poll()
         self._poll_zenoh()
         self._check_links()
@@ -286,13 +291,16 @@ class GroundStation:
             )
         self.pubs["poses"].put(payloads.encode(initial_poses(scn)))
 
-    def _leader_payload(self, t_s: float) -> payloads.LeaderState:
+    def _leader_payload(self, t_s: float, sent_mono_s: float = 0.0) -> payloads.LeaderState:
+        """The leader at mission time t_s; `sent_mono_s` stamps a real-time
+        publication (0: not stamped, as in a ClockTick)."""
         ls = self.scenario.leader.at(t_s)
         return payloads.LeaderState(
             t_s=t_s,
             pos_enu_m=ls.pos_enu_m,
             vel_enu_mps=ls.vel_enu_mps,
             acc_enu_mps2=ls.acc_enu_mps2,
+            sent_mono_s=sent_mono_s,
         )
 
     # --- mission ----------------------------------------------------------------
@@ -408,26 +416,18 @@ class GroundStation:
             "landing": time.perf_counter() - t2,
         }
 
-    def _publish_leader_if_due(self) -> None:
+    def _publish_feeds_if_due(self) -> None:
+        """Real time: the leader (leader_period_s) and, on every other of its
+        periods, the proximity feed (proximity_period_s), each on its grid of
+        mission time."""
         t = self.mission_time_s()
         if t < self._next_leader_s:
             return
-        self._next_leader_s = (int(t / self.leader_period_s) + 1) * self.leader_period_s
-        ls = self.scenario.leader.at(t)
-        self.pubs["leader"].put(
-            payloads.encode(
-                payloads.LeaderState(
-                    t_s=t,
-                    pos_enu_m=ls.pos_enu_m,
-                    vel_enu_mps=ls.vel_enu_mps,
-                    acc_enu_mps2=ls.acc_enu_mps2,
-                    sent_mono_s=time.monotonic(),
-                )
-            )
-        )
+        self._next_leader_s = _next_on_grid_s(t, self.leader_period_s)
+        self.pubs["leader"].put(payloads.encode(self._leader_payload(t, time.monotonic())))
         if t < self._next_proximity_s:
             return
-        self._next_proximity_s = (int(t / self.proximity_period_s) + 1) * self.proximity_period_s
+        self._next_proximity_s = _next_on_grid_s(t, self.proximity_period_s)
         latest = {
             v: max(ticks.items())[1]
             for v, ticks in self.states.items()

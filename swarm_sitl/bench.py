@@ -192,9 +192,14 @@ def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str,
     }
 
 
+def _counted(rows: list[dict[str, float]]) -> list[dict[str, float]]:
+    """The runs that count: those in which the host did not stall (HOST_STALL_MS)."""
+    return [r for r in rows if not r.get("host_stall")]
+
+
 def _tally(size_rows: list[dict[str, float]]) -> str:
     """'held in k of m runs' (+ the launches the host's stalls voided)."""
-    counted = [r for r in size_rows if not r.get("host_stall")]
+    counted = _counted(size_rows)
     held = sum(int(r["holds"]) for r in counted)
     stalls = len(size_rows) - len(counted)
     return f"held in {held} of {len(counted)} runs" + (
@@ -205,11 +210,7 @@ def _tally(size_rows: list[dict[str, float]]) -> str:
 def largest_holding(rows: list[dict[str, float]]) -> dict[str, float] | None:
     """Of the largest size that holds, its holding run with the worst clock lag
     (None: no size holds)."""
-    held = [
-        r
-        for r in rows
-        if r.get("size_holds", r["holds"]) and r["holds"] and not r.get("host_stall")
-    ]
+    held = [r for r in _counted(rows) if r.get("size_holds", r["holds"]) and r["holds"]]
     if not held:
         return None
     n = max(r["vehicles"] for r in held)
@@ -433,7 +434,7 @@ def bench_realtime_scaling(
             row, failure = _realtime_run(n, duration_s)
             row["run"] = float(len(size_rows) + 1)
             size_rows.append(row)
-            counted = [bool(r["holds"]) for r in size_rows if not r.get("host_stall")]
+            counted = [bool(r["holds"]) for r in _counted(size_rows)]
             verdict = size_verdict(counted, runs, len(size_rows))
             if failure:
                 con.print(f"{n} vehicles: the launch failed ({failure})")
