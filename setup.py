@@ -1,6 +1,6 @@
 """Build hook: the flight core's 500 Hz arithmetic compiled with mypyc.
 
-`vehicle_sim.rotation`, `vehicle_sim.dynamics` and `vehicle_sim.control` (the
+`vehicle_sim.core.rotation`, `vehicle_sim.core.dynamics` and `vehicle_sim.core.control` (the
 attitude loop, rotor mixer and rigid-body step that run five times per control
 tick) are plain typed Python; a regular install (`pip install .`) also compiles
 them to C extension modules with mypyc, which runs them about 2.5 times faster
@@ -23,12 +23,18 @@ from __future__ import annotations
 
 import os
 import sys
+from pathlib import Path
 from typing import Any
 
 from setuptools import setup
 from setuptools.command.build_ext import build_ext
 
-COMPILED = ["vehicle_sim/rotation.py", "vehicle_sim/dynamics.py", "vehicle_sim/control.py"]
+CORE_DIR = "vehicle_sim/core"
+"""The one folder compiled: the flight core (tests/unit/test_layering.py checks it
+stays pure)."""
+COMPILED = sorted(
+    str(p.as_posix()) for p in Path(CORE_DIR).glob("*.py") if p.name != "__init__.py"
+)
 
 
 def _say(text: str) -> None:

@@ -3,7 +3,7 @@
 Every vehicle stamps its messages with simulated time (`time_boot_ms`), so the
 samples line up across vehicles whatever order the datagrams arrive in. The
 arrays have the layout of `trajectory.npz` from the in-process runner, so the
-same metrics, plots and report apply (swarm_sitl.metrics, plots, report).
+same metrics, plots and report apply (results.metrics, plots, report).
 
 Per sample and vehicle: LOCAL_POSITION_NED (position and velocity, about the
 fleet origin), ATTITUDE_QUATERNION, and two NAMED_VALUE / DEBUG_VECT messages
@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 
 from protocol import frames
-from vehicle_sim.leader import slots_at
-from vehicle_sim.scenario import Scenario
+from world.leader import slots_at
+from world.scenario import Scenario
 
 AVOID_NAME = "FORM_AVD"
 DHAT_NAME = "DHAT"

@@ -37,7 +37,7 @@ from protocol import keys, payloads
 from protocol.mavlink import mavlink2
 from protocol.ports import PortPlan
 from protocol.session import Mailbox, open_session, router_config
-from vehicle_sim.scenario import Scenario
+from world.scenario import Scenario
 
 m = mavlink2
 MISSION_MODE = (4, 4)  # PX4 AUTO.MISSION: formation flight
@@ -88,7 +88,7 @@ class StationError(RuntimeError):
 
 
 class WebHook(Protocol):
-    """The browser view (gcs/web.py): called on the station's thread only."""
+    """The browser view (gcs/web/view.py): called on the station's thread only."""
 
     def on_mavlink(self, sysid: int, msg: Any) -> None: ...
 
@@ -499,8 +499,8 @@ class GroundStation:
 
     def write_results(self, wall_time_s: float) -> dict[str, Any]:
         """metrics.json, trajectory.npz, plots and report.md from the telemetry."""
-        from swarm_sitl.metrics import compute_metrics
-        from swarm_sitl.runner import metric_params, write_outputs
+        from results.metrics import compute_metrics
+        from results.writer import metric_params, write_outputs
 
         until = getattr(self, "recorded_until_ms", None)
         if self.mission_t0 is not None and until is not None:

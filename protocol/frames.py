@@ -21,7 +21,7 @@ Geodetic: WGS-84 through ECEF, exact (no flat earth). `Home.alt_m` and returned
 altitudes are heights above the WGS-84 ellipsoid; the simulator has no geoid, so
 it reports them as MSL (GLOBAL_POSITION_INT.alt), as a simulator may.
 
-Plain floats, like vehicle_sim.rotation: these run per message, per vehicle.
+Plain floats, like vehicle_sim.core.rotation: these run per message, per vehicle.
 """
 
 from __future__ import annotations

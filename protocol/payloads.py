@@ -478,7 +478,7 @@ MAX_SCENARIO_TEXT: Final = 60 * 1024
 class ScenarioConfig(_Payload, frozen=True, kw_only=True):
     """The scenario file's text (formation schedule, topology, gains, disturbance)
     and the avoidance method, so a vehicle on another machine needs no files; it
-    parses the text with the same loader (vehicle_sim.scenario) and rejects it if
+    parses the text with the same loader (world.scenario) and rejects it if
     invalid. Obstacles travel separately as ObstacleMesh and ObstaclePoses;
     `obstacle_names` says which ones a vehicle must have before flying."""
 

@@ -15,7 +15,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from vehicle_sim.scenario import ScenarioError, builtin_scenarios
+from world.scenario import ScenarioError, builtin_scenarios
 
 EXIT_BAD_INPUT = 2
 
@@ -77,13 +77,13 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from swarm_sitl.bench import bench_core
+    from swarm_sitl.bench.core import bench_core
 
     if args.what == "core":
         bench_core(quick=args.quick)
         return 0
     if args.what == "sitl":
-        from swarm_sitl.bench import bench_sitl
+        from swarm_sitl.bench.sitl import bench_sitl
 
         bench_sitl(quick=args.quick)
         return 0
@@ -195,7 +195,7 @@ def _cmd_vehicle(args: argparse.Namespace) -> int:
     from protocol.frames import Home
     from protocol.impair import Impairment
     from protocol.ports import PortPlan
-    from vehicle_sim.process import run_vehicle_cli
+    from vehicle_sim.node.process import run_vehicle_cli
 
     key = _signing_key(args)
     impairment = (
@@ -228,7 +228,7 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
     from gcs.station import GroundStation, StationError
     from protocol.ports import PortPlan
     from protocol.session import use_single_worker_runtime
-    from vehicle_sim.scenario import load_scenario
+    from world.scenario import load_scenario
 
     # the router's work is many small samples: one worker thread keeps its
     # wake-ups off a machine that the vehicle processes share (a 32-vehicle
@@ -266,10 +266,10 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
 
 
 def _start_web(gs: Any, args: argparse.Namespace) -> Any:
-    """The browser view (gcs/web.py) unless --no-web; None if it cannot start."""
+    """The browser view (gcs/web/view.py) unless --no-web; None if it cannot start."""
     if args.no_web:
         return None
-    from gcs.web import start_web
+    from gcs.web.view import start_web
     from protocol.ports import PortPlan
 
     port = args.web_port if args.web_port is not None else PortPlan(args.port_offset).web_port
@@ -466,7 +466,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
-    from vehicle_sim.scenario import load_scenario
+    from world.scenario import load_scenario
 
     for name in builtin_scenarios():
         scn = load_scenario(name)

@@ -8,7 +8,7 @@ Exit status: the ground station's, 130 after Ctrl-C, 0 after SIGTERM. A
 vehicle process that dies mid-mission is reported and the mission goes on
 (the ground station marks it lost); if every vehicle is gone, it stops (1).
 
-The ground station serves the browser view (gcs/web.py) on 127.0.0.1:8080
+The ground station serves the browser view (gcs/web/view.py) on 127.0.0.1:8080
 unless `--no-web`; with `--keep-open` it keeps the vehicles, links and view
 running after the mission (results written) until Ctrl-C.
 """
@@ -20,7 +20,7 @@ from pathlib import Path
 
 from protocol.ports import PortPlan
 from swarm_sitl.procs import ChildSpec, StopRequested, Supervisor, install_signal_handlers
-from vehicle_sim.scenario import load_scenario
+from world.scenario import load_scenario
 
 
 def cli_command() -> list[str]:

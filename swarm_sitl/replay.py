@@ -4,7 +4,7 @@ slider and a playback speed.
 It reads the run's `trajectory.npz` (written by `swarm-sitl run`, `gcs` and
 `launch`: positions, attitudes, slots, leader and obstacle poses at 50 Hz, and
 the obstacle meshes) and draws it with the live view's scene
-(gcs/web_scene.py). At slider time t it shows the last sample at or before t,
+(gcs/web/scene.py). At slider time t it shows the last sample at or before t,
 as recorded (no interpolation), and the trail of the samples before it. The
 communication graph and the zone radii come from the scenario (`--scenario`, or
 the built-in named in metrics.json); without it the graph is left out and the
@@ -30,8 +30,8 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
-from gcs.web_panel import X_SECONDS
-from gcs.web_scene import (
+from gcs.web.panel import X_SECONDS
+from gcs.web.scene import (
     FleetScene,
     ObstacleProbe,
     SceneFrame,
@@ -40,8 +40,8 @@ from gcs.web_scene import (
     hex_colour,
     separation_m,
 )
-from vehicle_sim.formation import FormationGains
-from vehicle_sim.scenario import Scenario, ScenarioError, builtin_scenarios, load_scenario
+from vehicle_sim.formation.law import FormationGains
+from world.scenario import Scenario, ScenarioError, builtin_scenarios, load_scenario
 
 PERIOD_S = 0.05
 TRAIL_POINTS = 50

@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -18,61 +17,12 @@ import numpy as np
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from swarm_sitl.metrics import MetricParams, compute_metrics
-from swarm_sitl.plots import write_plots
-from swarm_sitl.report import format_comparison_table, print_comparison_rich, write_report
-from vehicle_sim.scenario import Scenario, load_scenario
-from vehicle_sim.swarm import METHODS, simulate
-
-
-def metric_params(scn: Scenario) -> MetricParams:
-    g = scn.formation
-    return MetricParams(
-        body_radius_m=scn.vehicle.airframe.body_radius_m,
-        vehicle_prohibited_m=g.vehicle_zone.prohibited_m,
-        obstacle_prohibited_m=g.obstacle_zone.prohibited_m,
-        obstacle_avoidance_m=g.obstacle_zone.avoidance_m,
-        tracking_start_s=scn.tracking_start_s,
-    )
-
-
-def _json_ready(x: Any) -> Any:
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: _json_ready(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_json_ready(v) for v in x]
-    if isinstance(x, np.generic):
-        return x.item()
-    return x
-
-
-def write_outputs(
-    out_dir: Path,
-    scn: Scenario,
-    method: str,
-    traj: Mapping[str, np.ndarray],
-    metrics: dict[str, Any],
-    plots: bool = True,
-) -> None:
-    """The files of one run: metrics.json, trajectory.npz, PNG plots, report.md."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(out_dir / "trajectory.npz", **traj)  # type: ignore[arg-type]
-    (out_dir / "metrics.json").write_text(json.dumps(_json_ready(metrics), indent=2) + "\n")
-    pngs = write_plots(traj, out_dir, title=f"{scn.name} ({method})") if plots else []
-    paper = scn.paper_results.get(method, {})
-    notes = [
-        "Metric definitions: swarm_sitl/metrics.py (and README, 'Metrics').",
-        "Disturbances are accelerations (m/s^2, rad/s^2): see paper-notes item 6.",
-    ]
-    if paper:
-        notes.append(
-            "Paper (Table 2/3): " + ", ".join(f"{k} = {v}" for k, v in sorted(paper.items()))
-        )
-    write_report(
-        out_dir, scenario=scn.name, method=method, metrics=metrics, plots=pngs, notes=notes
-    )
+from results.metrics import compute_metrics
+from results.report import format_comparison_table, print_comparison_rich
+from results.writer import json_ready, metric_params, write_outputs
+from swarm_sitl.swarm import simulate
+from vehicle_sim.onboard import METHODS
+from world.scenario import Scenario, load_scenario
 
 
 def run_one(
@@ -139,5 +89,5 @@ def compare(
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "comparison.md").write_text(format_comparison_table(rows) + "\n")
-        (out_dir / "comparison.json").write_text(json.dumps(_json_ready(rows), indent=2) + "\n")
+        (out_dir / "comparison.json").write_text(json.dumps(json_ready(rows), indent=2) + "\n")
     return rows

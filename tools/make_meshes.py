@@ -1,4 +1,4 @@
-"""Generate the obstacle meshes shipped in vehicle_sim/meshes/ (deterministic).
+"""Generate the obstacle meshes shipped in world/meshes/ (deterministic).
 
 Every mesh is irregular, watertight and outward wound, roughly unit sized (within
 about 1 m of its body origin, which lies inside the material), so a scenario sizes
@@ -7,7 +7,7 @@ rock is an icosphere displaced radially by smooth noise (star-shaped, hence no
 self-intersection), the others are tubes swept along a path with a lumpy cross
 section and rounded caps, closed by construction.
 
-    python tools/make_meshes.py            # writes vehicle_sim/meshes/*
+    python tools/make_meshes.py            # writes world/meshes/*
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import numpy as np
 import trimesh
 
 SEED = 20240611
-MESH_DIR = Path(__file__).resolve().parents[1] / "vehicle_sim" / "meshes"
+MESH_DIR = Path(__file__).resolve().parents[1] / "world" / "meshes"
 FILE_NAMES = {"rock": "rock.stl", "arch": "arch.obj", "ridge": "ridge.ply", "tower": "tower.glb"}
 
 

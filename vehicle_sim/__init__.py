@@ -10,7 +10,7 @@ def flight_core_build() -> str:
     """ "compiled" if the flight core's math (rotation, dynamics, control) runs as
     mypyc-compiled extension modules (a regular install, setup.py), else "pure
     Python"."""
-    from vehicle_sim import control, dynamics, rotation
+    from vehicle_sim.core import control, dynamics, rotation
 
     suffixes = tuple(importlib.machinery.EXTENSION_SUFFIXES)
     built = [str(mod.__file__).endswith(suffixes) for mod in (rotation, dynamics, control)]

@@ -12,12 +12,15 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
-from vehicle_sim import autopilot
-from vehicle_sim.autopilot import AutopilotParams, AutopilotState, Mode
-from vehicle_sim.control import Reference
-from vehicle_sim.formation import (
+from vehicle_sim.autopilot import modes as autopilot
+from vehicle_sim.autopilot.modes import AutopilotParams, AutopilotState, Mode
+from vehicle_sim.core.control import Reference
+from vehicle_sim.core.params import VehicleParams
+from vehicle_sim.core.rotation import Vec3
+from vehicle_sim.core.vehicle import NO_DISTURBANCE, Disturbance, VehicleState, control_tick
+from vehicle_sim.formation.law import (
     AgentState,
     FormationGains,
     LeaderState,
@@ -25,10 +28,14 @@ from vehicle_sim.formation import (
     formation_accel,
     step_agent,
 )
-from vehicle_sim.obstacles import Obstacle
-from vehicle_sim.params import VehicleParams
-from vehicle_sim.rotation import Vec3
-from vehicle_sim.vehicle import NO_DISTURBANCE, Disturbance, VehicleState, control_tick
+from world.obstacles import Obstacle
+
+if TYPE_CHECKING:
+    from world.scenario import Scenario
+
+METHODS = ("proposed", "apf")
+"""The obstacle-avoidance methods: the paper's (nearest surface point, bounded
+repulsion) and the APF baseline."""
 
 
 @dataclass(frozen=True)
@@ -38,6 +45,13 @@ class OnboardConfig:
     method: str = "proposed"
     """"proposed" (nearest surface point, bounded repulsion) or "apf" (baseline)."""
     disturbance: Disturbance = NO_DISTURBANCE
+
+
+def onboard_config(scn: Scenario, method: str) -> OnboardConfig:
+    """The core's configuration of a scenario flown with `method`."""
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
+    return OnboardConfig(scn.vehicle, scn.formation, method, scn.disturbance)
 
 
 class OnboardState(NamedTuple):

@@ -1,0 +1,222 @@
+"""The whole swarm in one process: every vehicle's `onboard_tick`, synchronously.
+
+At each control tick k (time t_k) every vehicle sees the leader state at t_k and
+the agent states of the others at t_k (a snapshot taken before anyone moves),
+then all advance to t_{k+1}. That is exactly what the lockstep multi-process
+run delivers over zenoh, so the two agree sample for sample.
+
+`SwarmSim` is pure (no files, no clock): `simulate` drives it for a scenario and
+returns a `Recording` at `record_hz`; writing files is the runner's job.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vehicle_sim.autopilot.modes import AutopilotParams, AutopilotState, Mode, initial_autopilot
+from vehicle_sim.core.dynamics import landed_state
+from vehicle_sim.core.rotation import Vec3
+from vehicle_sim.core.vehicle import initial_vehicle_state
+from vehicle_sim.formation.law import AgentState, LeaderState
+from vehicle_sim.onboard import (
+    FormationInputs,
+    OnboardState,
+    TickInfo,
+    onboard_config,
+    vehicle_tick,
+)
+from world.leader import slots_at
+from world.scenario import Scenario
+
+
+def initial_onboard_states(scn: Scenario) -> list[OnboardState]:
+    out = []
+    for pos, yaw in zip(scn.initial_enu_m, scn.initial_yaw_rad, strict=True):
+        body = (
+            landed_state(pos, yaw)
+            if pos[2] <= 0.0
+            else landed_state(pos, yaw)._replace(pos_enu_m=pos, landed=False)
+        )
+        vs = initial_vehicle_state(body, scn.vehicle)
+        out.append(OnboardState(vs, AgentState(body.pos_enu_m, (0.0, 0.0, 0.0))))
+    return out
+
+
+@dataclass
+class SwarmSim:
+    """N vehicles stepped together; `states[i]` is vehicle i+1."""
+
+    scenario: Scenario
+    method: str = "proposed"
+    tick: int = 0
+    states: list[OnboardState] = field(default_factory=list)
+    infos: list[TickInfo] = field(default_factory=list)
+    autopilots: list[AutopilotState] = field(default_factory=list)
+    ap_params: AutopilotParams = field(default_factory=AutopilotParams)
+
+    def __post_init__(self) -> None:
+        self.cfg = onboard_config(self.scenario, self.method)
+        if not self.states:
+            self.states = initial_onboard_states(self.scenario)
+        if not self.autopilots:
+            # the paper's run: armed and in formation from t = 0 (the formation
+            # law itself takes the vehicles off, their slots are at 2 m)
+            self.autopilots = [
+                initial_autopilot(s.vehicle.body)._replace(armed=True, mode=Mode.FORMATION)
+                for s in self.states
+            ]
+        topo = self.scenario.topology
+        self._neigh = [topo.in_neighbours(i) for i in range(topo.size)]
+
+    @property
+    def t_s(self) -> float:
+        return self.tick * self.cfg.vehicle.rates.control_dt_s
+
+    def leader_at(self, t_s: float) -> LeaderState:
+        return self.scenario.leader.at(t_s)
+
+    def step(self) -> None:
+        scn = self.scenario
+        t = self.t_s
+        leader = self.leader_at(t)
+        offsets = scn.schedule.offsets_at(t)
+        agents = [s.agent for s in self.states]
+        positions = [a.pos_enu_m for a in agents]
+        new_states, new_aps, infos = [], [], []
+        for i, st in enumerate(self.states):
+            inputs = FormationInputs(
+                offsets[i],
+                leader,
+                scn.topology.leader_weights[i],
+                [(w, agents[j], offsets[j]) for j, w in self._neigh[i]],
+                positions[:i] + positions[i + 1 :],
+            )
+            nxt, ap, info = vehicle_tick(
+                st, self.autopilots[i], t, inputs, scn.obstacles, self.cfg, self.ap_params
+            )
+            new_states.append(nxt)
+            new_aps.append(ap)
+            infos.append(info)
+        self.states, self.autopilots, self.infos = new_states, new_aps, infos
+        self.tick += 1
+
+
+@dataclass
+class Recording:
+    """Samples of a run; the arrays of trajectory.npz (see `as_arrays`)."""
+
+    t: list[float] = field(default_factory=list)
+    pos: list[list[Vec3]] = field(default_factory=list)
+    vel: list[list[Vec3]] = field(default_factory=list)
+    q: list[list[tuple[float, float, float, float]]] = field(default_factory=list)
+    rotor: list[list[tuple[float, float, float, float]]] = field(default_factory=list)
+    agent: list[list[Vec3]] = field(default_factory=list)
+    slot: list[list[Vec3]] = field(default_factory=list)
+    leader_pos: list[Vec3] = field(default_factory=list)
+    leader_vel: list[Vec3] = field(default_factory=list)
+    avoiding: list[list[bool]] = field(default_factory=list)
+    prohibited_vehicle: list[list[bool]] = field(default_factory=list)
+    prohibited_obstacle: list[list[bool]] = field(default_factory=list)
+    dist_true: list[list[Vec3]] = field(default_factory=list)
+    dist_hat: list[list[Vec3]] = field(default_factory=list)
+    obstacle_pos: list[list[Vec3]] = field(default_factory=list)
+    obstacle_yaw: list[list[float]] = field(default_factory=list)
+
+    def sample(self, sim: SwarmSim, infos: list[TickInfo] | None) -> None:
+        scn, t = sim.scenario, sim.t_s
+        leader = sim.leader_at(t)
+        self.t.append(t)
+        self.pos.append([s.vehicle.body.pos_enu_m for s in sim.states])
+        self.vel.append([s.vehicle.body.vel_enu_mps for s in sim.states])
+        self.q.append([s.vehicle.body.q_wxyz for s in sim.states])
+        self.rotor.append([s.vehicle.body.rotor_radps for s in sim.states])
+        self.agent.append([s.agent.pos_enu_m for s in sim.states])
+        self.slot.append(slots_at(leader, scn.schedule.offsets_at(t)))
+        self.leader_pos.append(leader.pos_enu_m)
+        self.leader_vel.append(leader.vel_enu_mps)
+        n = len(sim.states)
+        self.avoiding.append([i.avoiding for i in infos] if infos else [False] * n)
+        self.prohibited_vehicle.append(
+            [i.prohibited_vehicle for i in infos] if infos else [False] * n
+        )
+        self.prohibited_obstacle.append(
+            [i.prohibited_obstacle for i in infos] if infos else [False] * n
+        )
+        d_acc, _ = scn.disturbance.at(t)
+        self.dist_true.append([d_acc] * n)
+        self.dist_hat.append([s.vehicle.position.dist_hat_mps2 for s in sim.states])
+        poses = [ob.pose_at(t) for ob in scn.obstacles]
+        self.obstacle_pos.append([p for p, _ in poses])
+        self.obstacle_yaw.append([y for _, y in poses])
+
+    def as_arrays(self, scn: Scenario) -> dict[str, np.ndarray]:
+        m = len(scn.obstacles)
+        out: dict[str, np.ndarray] = {
+            "t": np.asarray(self.t, dtype=float),
+            "pos_enu_m": np.asarray(self.pos, dtype=float),
+            "vel_enu_mps": np.asarray(self.vel, dtype=float),
+            "q_wxyz": np.asarray(self.q, dtype=float),
+            "rotor_radps": np.asarray(self.rotor, dtype=float),
+            "agent_pos_enu_m": np.asarray(self.agent, dtype=float),
+            "slot_enu_m": np.asarray(self.slot, dtype=float),
+            "leader_pos_enu_m": np.asarray(self.leader_pos, dtype=float),
+            "leader_vel_enu_mps": np.asarray(self.leader_vel, dtype=float),
+            "avoiding": np.asarray(self.avoiding, dtype=bool),
+            "prohibited_vehicle": np.asarray(self.prohibited_vehicle, dtype=bool),
+            "prohibited_obstacle": np.asarray(self.prohibited_obstacle, dtype=bool),
+            "dist_true_mps2": np.asarray(self.dist_true, dtype=float),
+            "dist_hat_mps2": np.asarray(self.dist_hat, dtype=float),
+            "obstacle_pos_enu_m": np.asarray(self.obstacle_pos, dtype=float).reshape(
+                len(self.t), m, 3
+            ),
+            "obstacle_yaw_rad": np.asarray(self.obstacle_yaw, dtype=float).reshape(len(self.t), m),
+            "obstacle_names": np.asarray([o.name for o in scn.obstacles], dtype=str),
+            "vehicle_ids": np.arange(1, scn.n_vehicles + 1),
+            "formation_switch_times_s": np.asarray(scn.schedule.switch_times_s(), dtype=float),
+        }
+        for k, ob in enumerate(scn.obstacles):
+            out[f"obstacle_{k}_vertices_m"] = np.asarray(ob.vertices_m, dtype=float)
+            out[f"obstacle_{k}_faces"] = np.asarray(ob.faces, dtype=np.int64)
+        return out
+
+
+def simulate(
+    scn: Scenario,
+    method: str = "proposed",
+    duration_s: float | None = None,
+    record_hz: float = 50.0,
+    progress: Callable[[float], None] | None = None,
+) -> Recording:
+    """Run the scenario from its initial state; sample every 1/record_hz seconds."""
+    sim = SwarmSim(scn, method)
+    rates = scn.vehicle.rates
+    every = round(rates.control_hz / record_hz)
+    if every < 1 or not math.isclose(every * record_hz, rates.control_hz):
+        raise ValueError("record_hz must divide the control rate")
+    n_ticks = round((scn.duration_s if duration_s is None else duration_s) * rates.control_hz)
+    rec = Recording()
+    rec.sample(sim, None)
+    pending: list[list[TickInfo]] = []
+    for k in range(n_ticks):
+        sim.step()
+        pending.append(sim.infos)
+        if (k + 1) % every == 0:
+            # a sample at t shows whether any tick since the last sample was avoiding
+            merged = [
+                TickInfo(
+                    sim.infos[i].accel_cmd_enu_mps2,
+                    any(p[i].avoiding for p in pending),
+                    any(p[i].prohibited_vehicle for p in pending),
+                    any(p[i].prohibited_obstacle for p in pending),
+                )
+                for i in range(len(sim.states))
+            ]
+            rec.sample(sim, merged)
+            pending = []
+            if progress is not None:
+                progress(sim.t_s)
+    return rec

@@ -1,0 +1,83 @@
+"""The compiled flight core (setup.py: mypyc) against the pure one.
+
+A wheel built from this tree holds rotation, dynamics and control as compiled
+extension modules, and a flight of paper-dynamic with them gives the same
+states, float for float, as the source tree's pure Python; with no working C
+compiler the same build succeeds and installs pure Python.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+from sitl import ROOT
+
+SCENARIO = ROOT / "world" / "scenarios" / "paper-dynamic.toml"
+FLIGHT = """
+import hashlib, sys
+from pathlib import Path
+import vehicle_sim
+from world.scenario import load_scenario
+from swarm_sitl.swarm import SwarmSim
+sim = SwarmSim(load_scenario(Path(sys.argv[1])))
+for _ in range(1500):  # 15 s: take-off, formation, the obstacles, the disturbance
+    sim.step()
+print(vehicle_sim.flight_core_build())
+print(hashlib.sha256(repr(sim.states).encode()).hexdigest())
+"""
+PIP_WHEEL = [sys.executable, "-m", "pip", "wheel", "--no-build-isolation", "--no-deps", "-q"]
+IGNORE = shutil.ignore_patterns(".git", "build", "*.egg-info", "__pycache__", "runs", "test-*")
+
+
+def _wheel(tmp: Path, env: dict[str, str]) -> Path:
+    """Build this tree's wheel (no build isolation: the test environment has
+    setuptools and mypy) and unpack it; returns the unpacked directory."""
+    src = tmp / "src"
+    shutil.copytree(ROOT, src, ignore=IGNORE)
+    out = subprocess.run(
+        [*PIP_WHEEL, "-w", str(tmp / "dist"), str(src)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
+    (whl,) = (tmp / "dist").glob("swarm_sitl-*.whl")
+    site = tmp / "site"
+    with zipfile.ZipFile(whl) as z:
+        z.extractall(site)
+    return site
+
+
+def _fly(path: Path, tmp: Path) -> list[str]:
+    out = subprocess.run(
+        [sys.executable, "-c", FLIGHT, str(SCENARIO)],
+        cwd=tmp,
+        env=os.environ | {"PYTHONPATH": str(path)},
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+    )
+    return out.stdout.splitlines()
+
+
+def test_compiled_flight_core_gives_the_pure_floats_bit_for_bit(tmp_path: Path) -> None:
+    site = _wheel(tmp_path, dict(os.environ))
+    compiled = sorted(p.name.split(".")[0] for p in (site / "vehicle_sim").glob("*.so"))
+    assert compiled == ["control", "dynamics", "rotation"]
+    build, digest = _fly(site, tmp_path)
+    pure_build, pure_digest = _fly(ROOT, tmp_path)
+    assert (build, pure_build) == ("compiled", "pure Python")
+    assert digest == pure_digest
+
+
+def test_without_a_c_compiler_the_build_installs_pure_python(tmp_path: Path) -> None:
+    site = _wheel(tmp_path, os.environ | {"CC": "false", "LDSHARED": "false"})
+    assert not list(site.rglob("*.so"))
+    assert _fly(site, tmp_path)[0] == "pure Python"
