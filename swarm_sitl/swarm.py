@@ -52,6 +52,8 @@ class SwarmSim:
 
     scenario: Scenario
     method: str = "proposed"
+    safety: bool = True
+    """The safety filter onboard every vehicle (off: the paper's law exactly)."""
     tick: int = 0
     states: list[OnboardState] = field(default_factory=list)
     infos: list[TickInfo] = field(default_factory=list)
@@ -59,7 +61,7 @@ class SwarmSim:
     ap_params: AutopilotParams = field(default_factory=AutopilotParams)
 
     def __post_init__(self) -> None:
-        self.cfg = onboard_config(self.scenario, self.method)
+        self.cfg = onboard_config(self.scenario, self.method, self.safety)
         if not self.states:
             self.states = initial_onboard_states(self.scenario)
         if not self.autopilots:
@@ -86,6 +88,7 @@ class SwarmSim:
         offsets = scn.schedule.offsets_at(t)
         agents = [s.agent for s in self.states]
         positions = [a.pos_enu_m for a in agents]
+        velocities = [a.vel_enu_mps for a in agents]
         new_states, new_aps, infos = [], [], []
         for i, st in enumerate(self.states):
             inputs = FormationInputs(
@@ -94,6 +97,7 @@ class SwarmSim:
                 scn.topology.leader_weights[i],
                 [(w, agents[j], offsets[j]) for j, w in self._neigh[i]],
                 positions[:i] + positions[i + 1 :],
+                velocities[:i] + velocities[i + 1 :],
             )
             nxt, ap, info = vehicle_tick(
                 st, self.autopilots[i], t, inputs, scn.obstacles, self.cfg, self.ap_params
@@ -121,6 +125,11 @@ class Recording:
     avoiding: list[list[bool]] = field(default_factory=list)
     prohibited_vehicle: list[list[bool]] = field(default_factory=list)
     prohibited_obstacle: list[list[bool]] = field(default_factory=list)
+    safety_active: list[list[bool]] = field(default_factory=list)
+    infeasible: list[list[bool]] = field(default_factory=list)
+    trapped: list[list[bool]] = field(default_factory=list)
+    trap_reasons: dict[int, str] = field(default_factory=dict)
+    """Vehicle index -> the last reason given for a trap without a full path."""
     dist_true: list[list[Vec3]] = field(default_factory=list)
     dist_hat: list[list[Vec3]] = field(default_factory=list)
     obstacle_pos: list[list[Vec3]] = field(default_factory=list)
@@ -146,6 +155,12 @@ class Recording:
         self.prohibited_obstacle.append(
             [i.prohibited_obstacle for i in infos] if infos else [False] * n
         )
+        self.safety_active.append([i.safety_active for i in infos] if infos else [False] * n)
+        self.infeasible.append([i.infeasible for i in infos] if infos else [False] * n)
+        self.trapped.append([i.trapped for i in infos] if infos else [False] * n)
+        for k, info in enumerate(infos or ()):
+            if info.trap_reason:
+                self.trap_reasons[k] = info.trap_reason
         d_acc, _ = scn.disturbance.at(t)
         self.dist_true.append([d_acc] * n)
         self.dist_hat.append([s.vehicle.position.dist_hat_mps2 for s in sim.states])
@@ -168,6 +183,9 @@ class Recording:
             "avoiding": np.asarray(self.avoiding, dtype=bool),
             "prohibited_vehicle": np.asarray(self.prohibited_vehicle, dtype=bool),
             "prohibited_obstacle": np.asarray(self.prohibited_obstacle, dtype=bool),
+            "safety_active": np.asarray(self.safety_active, dtype=bool),
+            "infeasible": np.asarray(self.infeasible, dtype=bool),
+            "trapped": np.asarray(self.trapped, dtype=bool),
             "dist_true_mps2": np.asarray(self.dist_true, dtype=float),
             "dist_hat_mps2": np.asarray(self.dist_hat, dtype=float),
             "obstacle_pos_enu_m": np.asarray(self.obstacle_pos, dtype=float).reshape(
@@ -190,9 +208,10 @@ def simulate(
     duration_s: float | None = None,
     record_hz: float = 50.0,
     progress: Callable[[float], None] | None = None,
+    safety: bool = True,
 ) -> Recording:
     """Run the scenario from its initial state; sample every 1/record_hz seconds."""
-    sim = SwarmSim(scn, method)
+    sim = SwarmSim(scn, method, safety)
     rates = scn.vehicle.rates
     every = round(rates.control_hz / record_hz)
     if every < 1 or not math.isclose(every * record_hz, rates.control_hz):
@@ -212,6 +231,10 @@ def simulate(
                     any(p[i].avoiding for p in pending),
                     any(p[i].prohibited_vehicle for p in pending),
                     any(p[i].prohibited_obstacle for p in pending),
+                    any(p[i].safety_active for p in pending),
+                    any(p[i].infeasible for p in pending),
+                    any(p[i].trapped for p in pending),
+                    next((p[i].trap_reason for p in reversed(pending) if p[i].trap_reason), ""),
                 )
                 for i in range(len(sim.states))
             ]

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, NamedTuple
 
 from vehicle_sim.autopilot import modes as autopilot
@@ -28,7 +28,20 @@ from vehicle_sim.formation.law import (
     formation_accel,
     step_agent,
 )
+from vehicle_sim.formation.safety import SafetyParams, obstacle_reach_m, pair_reach_m, safe_accel
+from vehicle_sim.formation.trap import (
+    EXIT_ERROR_M,
+    LOOKAHEAD_M,
+    NOT_TRAPPED,
+    REPLAN_S,
+    TrapState,
+    carrot,
+    escape_accel,
+    update_hold,
+)
+from world.contacts import Sensed, law_contacts, sense, surface_points
 from world.obstacles import Obstacle
+from world.paths import in_sight, plan_path
 
 if TYPE_CHECKING:
     from world.scenario import Scenario
@@ -45,18 +58,25 @@ class OnboardConfig:
     method: str = "proposed"
     """"proposed" (nearest surface point, bounded repulsion) or "apf" (baseline)."""
     disturbance: Disturbance = NO_DISTURBANCE
+    safety: SafetyParams = field(default_factory=SafetyParams)
+    """The safety filter (on by default; `enabled=False` is the paper's law)."""
 
 
-def onboard_config(scn: Scenario, method: str) -> OnboardConfig:
-    """The core's configuration of a scenario flown with `method`."""
+def onboard_config(scn: Scenario, method: str, safety: bool = True) -> OnboardConfig:
+    """The core's configuration of a scenario flown with `method`, with or
+    without the safety filter (its tuning from the scenario's [safety] table)."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
-    return OnboardConfig(scn.vehicle, scn.formation, method, scn.disturbance)
+    return OnboardConfig(
+        scn.vehicle, scn.formation, method, scn.disturbance, replace(scn.safety, enabled=safety)
+    )
 
 
 class OnboardState(NamedTuple):
     vehicle: VehicleState
     agent: AgentState
+    trap: TrapState = NOT_TRAPPED
+    """The concave-trap monitor and escape path (vehicle_sim.formation.trap)."""
 
 
 class TickInfo(NamedTuple):
@@ -66,31 +86,36 @@ class TickInfo(NamedTuple):
     avoiding: bool
     prohibited_vehicle: bool
     prohibited_obstacle: bool
+    safety_active: bool = False
+    """The safety filter changed the law's command."""
+    infeasible: bool = False
+    """No command met every safety constraint: braked."""
+    trapped: bool = False
+    """In a concave trap (flying the escape path)."""
+    trap_reason: str = ""
 
 
 def sense_obstacles(
     obstacles: Sequence[Obstacle], t_s: float, pos_enu_m: Vec3, cfg: OnboardConfig
 ) -> list[ObstacleContact]:
-    """Nearest points of the obstacles that can act on a vehicle at `pos_enu_m`."""
+    """Nearest points of the obstacles that can act on a vehicle at `pos_enu_m`
+    through the formation law (the filter's reach left out)."""
+    return law_contacts(_sense(obstacles, t_s, pos_enu_m, cfg, -1.0))
+
+
+def _sense(
+    obstacles: Sequence[Obstacle],
+    t_s: float,
+    pos_enu_m: Vec3,
+    cfg: OnboardConfig,
+    filter_reach_m: float,
+) -> list[Sensed]:
+    """One nearest-point query per obstacle for the law and the filter."""
     g = cfg.formation
-    reach = g.obstacle_zone.avoidance_m if cfg.method == "proposed" else g.apf_influence_m
-    out: list[ObstacleContact] = []
-    x, y, z = pos_enu_m
-    for ob in obstacles:
-        centre = ob.centroid_enu_at(t_s)
-        if cfg.method == "apf":
-            # the classic APF sees a sphere about the centroid holding the whole mesh
-            dc = math.dist(centre, pos_enu_m) - ob.centroid_radius_m
-            if not dc < reach:
-                continue
-            hit = ob.nearest_enu(t_s, x, y, z)
-        else:
-            hit = ob.nearest_enu(t_s, x, y, z, max_distance_m=reach)
-        if hit is None:
-            continue
-        nearest, sd = hit
-        out.append(ObstacleContact(nearest, sd, centre, ob.centroid_radius_m))
-    return out
+    if cfg.method == "apf":
+        # the classic APF sees a sphere about the centroid holding the whole mesh
+        return sense(obstacles, t_s, pos_enu_m, filter_reach_m, g.apf_influence_m)
+    return sense(obstacles, t_s, pos_enu_m, max(g.obstacle_zone.avoidance_m, filter_reach_m))
 
 
 def onboard_tick(
@@ -103,10 +128,22 @@ def onboard_tick(
     others_pos_enu_m: Sequence[Vec3],
     obstacles: Sequence[Obstacle],
     cfg: OnboardConfig,
+    others_vel_enu_mps: Sequence[Vec3] = (),
 ) -> tuple[OnboardState, TickInfo]:
-    """One control period of one vehicle, from t_s to t_s + dt."""
+    """One control period of one vehicle, from t_s to t_s + dt.
+
+    `others_vel_enu_mps`: the velocities of `others_pos_enu_m`, for the safety
+    filter's pair barriers (empty: taken as standing still)."""
     dt = cfg.vehicle.rates.control_dt_s
-    contacts = sense_obstacles(obstacles, t_s, st.agent.pos_enu_m, cfg)
+    g, sp = cfg.formation, cfg.safety
+    pos, vel = st.agent
+    reach = -1.0
+    if sp.enabled:
+        speed = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
+        reach = obstacle_reach_m(
+            speed + _fastest_surface_mps(obstacles), _clearance(cfg), g.accel_max_mps2, sp
+        )
+    sensed = _sense(obstacles, t_s, pos, cfg, reach)
     out = formation_accel(
         st.agent,
         offset_enu_m,
@@ -114,17 +151,124 @@ def onboard_tick(
         leader_weight,
         neighbours,
         others_pos_enu_m,
-        contacts,
-        cfg.formation,
+        law_contacts(sensed),
+        g,
         cfg.method,
     )
-    ref = Reference(st.agent.pos_enu_m, st.agent.vel_enu_mps, out.accel_enu_mps2, 0.0)
+    accel = out.accel_enu_mps2
+    trap = st.trap
+    active = infeasible = False
+    if sp.enabled:
+        accel, trap, active, infeasible = _filtered(
+            st,
+            t_s,
+            offset_enu_m,
+            leader,
+            accel,
+            sensed,
+            reach,
+            others_pos_enu_m,
+            others_vel_enu_mps,
+            obstacles,
+            cfg,
+        )
+    ref = Reference(pos, vel, accel, 0.0)
     vehicle = control_tick(st.vehicle, ref, t_s, cfg.vehicle, cfg.disturbance)
-    agent = step_agent(st.agent, out.accel_enu_mps2, dt, cfg.formation.speed_max_mps)
+    agent = step_agent(st.agent, accel, dt, g.speed_max_mps)
     info = TickInfo(
-        out.accel_enu_mps2, out.avoiding, out.prohibited_vehicle, out.prohibited_obstacle
+        accel,
+        out.avoiding,
+        out.prohibited_vehicle,
+        out.prohibited_obstacle,
+        active,
+        infeasible,
+        trap.trapped,
+        trap.reason,
     )
-    return OnboardState(vehicle, agent), info
+    return OnboardState(vehicle, agent, trap), info
+
+
+def _clearance(cfg: OnboardConfig) -> float:
+    """D of the obstacle barriers: r_o plus the margin for the tracker's error."""
+    return cfg.formation.obstacle_zone.prohibited_m + cfg.safety.obstacle_margin_m
+
+
+def _fastest_surface_mps(obstacles: Sequence[Obstacle]) -> float:
+    return max((ob.max_surface_speed_mps for ob in obstacles), default=0.0)
+
+
+def _filtered(
+    st: OnboardState,
+    t_s: float,
+    offset_enu_m: Vec3,
+    leader: LeaderState | None,
+    accel_law: Vec3,
+    sensed: Sequence[Sensed],
+    reach_m: float,
+    others_pos_enu_m: Sequence[Vec3],
+    others_vel_enu_mps: Sequence[Vec3],
+    obstacles: Sequence[Obstacle],
+    cfg: OnboardConfig,
+) -> tuple[Vec3, TrapState, bool, bool]:
+    """The safety filter over the law's (or, in a trap, the escape's) command, and
+    the trap monitor: (acceleration, trap state, filter active, infeasible)."""
+    g, sp = cfg.formation, cfg.safety
+    dt = cfg.vehicle.rates.control_dt_s
+    pos, vel = st.agent
+    trap = st.trap
+    slot: Vec3 | None = None
+    if leader is not None:
+        (x0, y0, z0), (lx, ly, lz) = leader.pos_enu_m, offset_enu_m
+        slot = (x0 + lx, y0 + ly, z0 + lz)
+    command = accel_law
+    if trap.trapped and slot is not None and leader is not None:
+        trap = _escape_plan(trap, t_s, pos, slot, obstacles, cfg)
+        if trap.trapped:
+            target, path = carrot(trap.path_enu_m, pos, LOOKAHEAD_M)
+            trap = trap._replace(path_enu_m=path)
+            moving = leader.vel_enu_mps if target == slot else (0.0, 0.0, 0.0)
+            command = escape_accel(pos, vel, target, moving, g.accel_max_mps2)
+    surface = surface_points(sensed, t_s, pos, vel, command, reach_m, sp.probe_m)
+    speed = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
+    sep = g.vehicle_zone.prohibited_m + sp.vehicle_margin_m
+    near: list[tuple[Vec3, Vec3]] = []
+    for k, q in enumerate(others_pos_enu_m):
+        w = others_vel_enu_mps[k] if k < len(others_vel_enu_mps) else (0.0, 0.0, 0.0)
+        wn = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+        if math.dist(q, pos) < pair_reach_m(speed + wn, sep, g.accel_max_mps2, sp):
+            near.append((q, w))
+    out = safe_accel(
+        command, pos, vel, surface, near, _clearance(cfg), sep, g.accel_max_mps2, sp, dt
+    )
+    if slot is not None and not trap.trapped:
+        u = out.accel_enu_mps2
+        removed = math.dist(u, command)
+        trap = update_hold(trap, removed, math.dist(slot, pos), dt)
+        if trap.trapped:
+            trap = _escape_plan(trap, t_s, pos, slot, obstacles, cfg)
+    return out.accel_enu_mps2, trap, out.active, out.infeasible
+
+
+def _escape_plan(
+    trap: TrapState,
+    t_s: float,
+    pos: Vec3,
+    slot: Vec3,
+    obstacles: Sequence[Obstacle],
+    cfg: OnboardConfig,
+) -> TrapState:
+    """Leave the trap when the slot is near or in sight; (re)plan the path out
+    every REPLAN_S or when it is used up."""
+    if math.dist(pos, slot) < EXIT_ERROR_M:
+        return NOT_TRAPPED
+    due = t_s - trap.planned_t_s >= REPLAN_S or len(trap.path_enu_m) <= 1
+    if not due:
+        return trap
+    clearance = _clearance(cfg)
+    if in_sight(obstacles, t_s, pos, slot, clearance + 0.2):
+        return NOT_TRAPPED
+    res = plan_path(obstacles, t_s, pos, slot, clearance)
+    return trap._replace(path_enu_m=res.waypoints_enu_m, planned_t_s=t_s, reason=res.reason)
 
 
 class FormationInputs(NamedTuple):
@@ -135,6 +279,8 @@ class FormationInputs(NamedTuple):
     leader_weight: float
     neighbours: Sequence[tuple[float, AgentState, Vec3]]
     others_pos_enu_m: Sequence[Vec3]
+    others_vel_enu_mps: Sequence[Vec3] = ()
+    """Velocities of `others_pos_enu_m` (the safety filter's pair barriers)."""
 
 
 def vehicle_tick(
@@ -173,6 +319,7 @@ def vehicle_tick(
             inputs.others_pos_enu_m,
             obstacles,
             cfg,
+            inputs.others_vel_enu_mps,
         )
         return nxt, ap, info
     ref = autopilot.reference(ap, body, ap_params)

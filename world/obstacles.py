@@ -43,6 +43,8 @@ import trimesh
 Vec3 = tuple[float, float, float]
 
 _FLT_MAX = sys.float_info.max
+CONVEX_TOLERANCE_M = 0.02
+"""A mesh whose hull lies within this of its surface counts as convex [m]."""
 
 
 def _validated_mesh(vertices_m: np.ndarray, faces: np.ndarray) -> trimesh.Trimesh:
@@ -140,6 +142,15 @@ class MeshDistance:
     def n_faces(self) -> int:
         return self._n_faces
 
+    def concavity_depth_m(self) -> float:
+        """How far the convex hull's surface reaches away from the mesh [m]: the
+        largest distance from the mesh of the hull's vertices, face centres and
+        edge midpoints (0 for a convex mesh; the depth of a cup's hollow)."""
+        hull = trimesh.Trimesh(self.vertices_m, self.faces, process=False).convex_hull
+        edges = hull.vertices[hull.edges_unique]
+        points = np.vstack([hull.vertices, hull.triangles_center, edges.mean(axis=1)])
+        return max(abs(self.nearest(*(float(c) for c in p))[1]) for p in points)
+
     def nearest_face(self, x: float, y: float, z: float) -> int:
         """Index of a face holding a nearest surface point to body-frame (x, y, z)."""
         pos = self._pos
@@ -158,8 +169,14 @@ class MeshDistance:
 
     def nearest(self, x: float, y: float, z: float) -> tuple[Vec3, float]:
         """(nearest surface point, signed distance in m) for body-frame (x, y, z) in m."""
+        return self.closest_on_face(self.nearest_face(x, y, z), x, y, z)
+
+    def closest_on_face(self, face: int, x: float, y: float, z: float) -> tuple[Vec3, float]:
+        """(closest point of triangle `face`, distance in m, signed by that
+        triangle's pseudo-normals) for body-frame (x, y, z). The sign tells inside
+        from outside only when `face` holds a nearest point of the whole mesh."""
         (ax, ay, az, abx, aby, abz, acx, acy, acz, ab_ab, ab_ac, ac_ac, *normals) = self._table[
-            self.nearest_face(x, y, z)
+            face
         ].tolist()
         # Ericson, Real-Time Collision Detection 5.1.5, with ab = b - a, ac = c - a and
         # d3..d6 rewritten from d1, d2 and the precomputed dot products.
@@ -259,6 +276,9 @@ class Obstacle:
     centroid_body_m: Vec3 = field(init=False)
     centroid_radius_m: float = field(init=False)
     """Radius of the sphere about the centroid that holds every vertex (APF)."""
+    concavity_m: float = field(init=False)
+    """MeshDistance.concavity_depth_m: above CONVEX_TOLERANCE_M the safety
+    filter probes the obstacle for more than its nearest point."""
 
     def __post_init__(self) -> None:
         mesh_distance = MeshDistance(self.vertices_m, self.faces)
@@ -272,6 +292,19 @@ class Obstacle:
         object.__setattr__(
             self, "centroid_radius_m", float(np.max(np.linalg.norm(centred, axis=1)))
         )
+        object.__setattr__(self, "concavity_m", mesh_distance.concavity_depth_m())
+
+    @property
+    def max_surface_speed_mps(self) -> float:
+        """The fastest any point of the surface moves (translation + yaw)."""
+        vx, vy, vz = self.motion.vel_enu_mps
+        spin = abs(self.motion.yaw_rate_radps) * self.bounding_radius_m
+        return math.sqrt(vx * vx + vy * vy + vz * vz) + spin
+
+    @property
+    def convex(self) -> bool:
+        """Convex within CONVEX_TOLERANCE_M: its nearest point alone bounds it."""
+        return self.concavity_m <= CONVEX_TOLERANCE_M
 
     def pose_at(self, t_s: float) -> tuple[Vec3, float]:
         return self.motion.pose_at(t_s)

@@ -26,6 +26,7 @@ from vehicle_sim.core.params import AttitudeGains, PositionGains, Rates, Vehicle
 from vehicle_sim.core.rotation import Vec3
 from vehicle_sim.core.vehicle import Disturbance
 from vehicle_sim.formation.law import PROFILES, FormationGains, Zone
+from vehicle_sim.formation.safety import SafetyParams
 from vehicle_sim.formation.topology import Topology, TopologyError
 from world.leader import FormationPhase, FormationSchedule, LeaderTrajectory
 from world.obstacles import Obstacle, ObstacleMotion, obstacle_from_trimesh
@@ -125,6 +126,9 @@ class ScenarioSpec(_Struct):
     """Tracking error counts from first assembly, or from here if that is later."""
     paper_results: dict[str, dict[str, float]] = {}
     """The paper's Table 2/3 figures for this scenario, keyed by method."""
+    safety: dict[str, Any] = {}
+    """Overrides of the safety filter's tuning (vehicle_sim.formation.safety);
+    whether it flies is the command line's --safety."""
 
 
 @dataclass(frozen=True)
@@ -146,6 +150,8 @@ class Scenario:
     obstacles: tuple[Obstacle, ...]
     paper_results: dict[str, dict[str, float]]
     tracking_start_s: float = 15.0
+    safety: SafetyParams = SafetyParams()  # noqa: RUF009 (frozen: shared safely)
+    """The safety filter's tuning ([safety] table)."""
 
     @property
     def n_vehicles(self) -> int:
@@ -295,7 +301,16 @@ def _build(spec: ScenarioSpec, path: Path, with_obstacles: bool = True) -> Scena
         obstacles,
         dict(spec.paper_results),
         spec.tracking_start_s,
+        _safety(spec.safety, path),
     )
+
+
+def _safety(values: dict[str, Any], path: Path) -> SafetyParams:
+    if "enabled" in values:
+        raise ScenarioError(
+            path, "safety.enabled", "the filter is switched with --safety on|off, not in the file"
+        )
+    return _override(SafetyParams(), values, path, "safety")
 
 
 def _formation_gains(g: GainsSpec, path: Path) -> FormationGains:

@@ -1,0 +1,215 @@
+"""Safety filter: the formation law's acceleration, changed as little as possible so
+that the agent never enters a prohibited zone (pure; one QP per vehicle per tick).
+
+The agent is a double integrator p' = v, v' = u with |u| <= accel_max (the
+formation law's limits). For every obstacle surface point q within reach, with
+distance d, outward normal n (from q to the agent) and surface velocity v_q,
+the braking-distance barrier of Wang, Ames and Egerstedt (IEEE T-RO 33(3),
+2017) is
+
+    h = sqrt(2 a_b (d - D)) + n . (v - v_q)
+
+(h >= 0: braking at a_b stops the approach before the distance D), and the
+filter asks h' >= -gamma h, which is linear in u:
+
+    -n . u <= gamma h + a_b n.(v - v_q) / sqrt(2 a_b (d - D))
+
+For a neighbour j (positions and velocities from the links) the pair barrier
+uses a_b + a_b = 2 a_b, its exact derivative adds the tangential term
+(|dv|^2 - (n.dv)^2) / |dp|, and each vehicle takes half of the pair
+constraint (identical vehicles), so the pair is safe when both filter and
+conservative when only one does. A concave obstacle yields several surface
+points (world.contacts: the nearest one and the nearest faces found from
+probes along the agent's motion), each its own constraint. A floor barrier
+keeps agents above `floor_m` once they are there.
+
+D = prohibited radius + margin: the margin covers the tracker's worst error
+(rigid body vs agent), so the body, not only the agent, stays out of the
+zones. `d - D` is reduced by one tick of travel (|v| dt) since u is held over a
+tick. Inside D the same formula with a negative root pushes out.
+
+The QP (vehicle_sim.core.qp) minimises |u - u_law|^2. When no u meets every
+constraint within |u| <= accel_max, the agent brakes as hard as allowed
+(u = -v / dt, at most accel_max) and the tick reports `infeasible`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from vehicle_sim.core.qp import Row, project
+from vehicle_sim.core.rotation import Vec3
+
+ROOT_MIN_M = 1e-3
+"""Smallest |d - D| under the barrier's square root [m] (keeps it finite at d = D)."""
+
+
+@dataclass(frozen=True)
+class SafetyParams:
+    enabled: bool = True
+    """Off: the formation law's acceleration goes to the agent unchanged (the paper)."""
+    brake_mps2: float = 2.5
+    """a_b: braking the barrier assumes of each vehicle [m/s^2]. Half of the
+    5 m/s^2 limit, so up to four orthogonal constraints at their limit at once
+    still leave a feasible u (a_b sqrt(k) <= accel_max)."""
+    gamma_per_s: float = 5.0
+    """Class-K gain of h' >= -gamma h [1/s]: how late, inside the barrier's
+    safe set, braking begins."""
+    obstacle_margin_m: float = 0.1
+    """Added to r_o: covers the tracker's worst error (0.05 m measured, README)."""
+    vehicle_margin_m: float = 0.12
+    """Added to r_u: covers both vehicles' tracker errors."""
+    probe_m: float = 0.8
+    """How far ahead along the agent's motion a concave obstacle is probed for
+    more surface points [m]."""
+    floor_m: float = 0.2
+    """Height above which an agent is kept [m] (off below it: take-off)."""
+
+
+class SurfacePoint(NamedTuple):
+    """A point of an obstacle surface as the filter needs it."""
+
+    point_enu_m: Vec3
+    distance_m: float
+    """Signed distance from the agent (negative: the agent is inside)."""
+    vel_enu_mps: Vec3
+    """Velocity of the surface at that point."""
+
+
+class SafetyOutput(NamedTuple):
+    accel_enu_mps2: Vec3
+    active: bool
+    """The filter changed the law's acceleration this tick."""
+    infeasible: bool
+    """No acceleration met every constraint: the agent braked."""
+
+
+def _row(
+    nx: float, ny: float, nz: float, dist_m: float, rv: Vec3, brake: float, gamma: float
+) -> Row:
+    """-n.u <= b for a barrier at `dist_m` beyond D along n, closing with n.rv."""
+    nv = nx * rv[0] + ny * rv[1] + nz * rv[2]
+    root = math.sqrt(2.0 * brake * max(abs(dist_m), ROOT_MIN_M))
+    h = (root if dist_m >= 0.0 else -root) + nv
+    return (-nx, -ny, -nz, gamma * h + brake * nv / root)
+
+
+def obstacle_row(
+    pos: Vec3, vel: Vec3, sp: SurfacePoint, clearance_m: float, p: SafetyParams, dt_s: float
+) -> Row | None:
+    dx = pos[0] - sp.point_enu_m[0]
+    dy = pos[1] - sp.point_enu_m[1]
+    dz = pos[2] - sp.point_enu_m[2]
+    n = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if n < 1e-9:
+        return None  # on the surface: no direction (the other points still act)
+    nx, ny, nz = dx / n, dy / n, dz / n
+    if sp.distance_m < 0.0:  # inside: the surface point is outward of the agent
+        nx, ny, nz = -nx, -ny, -nz
+    rv = (vel[0] - sp.vel_enu_mps[0], vel[1] - sp.vel_enu_mps[1], vel[2] - sp.vel_enu_mps[2])
+    speed = math.sqrt(rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2])
+    return _row(
+        nx, ny, nz, sp.distance_m - clearance_m - speed * dt_s, rv, p.brake_mps2, p.gamma_per_s
+    )
+
+
+def pair_row(
+    pos: Vec3,
+    vel: Vec3,
+    other_pos: Vec3,
+    other_vel: Vec3,
+    sep_m: float,
+    p: SafetyParams,
+    dt_s: float,
+) -> Row | None:
+    """This vehicle's half of the pair barrier with a neighbour."""
+    dx, dy, dz = pos[0] - other_pos[0], pos[1] - other_pos[1], pos[2] - other_pos[2]
+    n = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if n < 1e-9:
+        return None
+    nx, ny, nz = dx / n, dy / n, dz / n
+    rv = (vel[0] - other_vel[0], vel[1] - other_vel[1], vel[2] - other_vel[2])
+    s2 = rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2]
+    nv = nx * rv[0] + ny * rv[1] + nz * rv[2]
+    ax, ay, az, b = _row(
+        nx, ny, nz, n - sep_m - math.sqrt(s2) * dt_s, rv, 2.0 * p.brake_mps2, p.gamma_per_s
+    )
+    return (ax, ay, az, 0.5 * (b + (s2 - nv * nv) / n))
+
+
+def _reach(closing_mps: float, clearance_m: float, b_max: float, brake: float, g: float) -> float:
+    """Distance beyond which b > b_max at any closing speed <= closing_mps: with
+    x = sqrt(2 a (d - D)), b >= g (x - s) - a s / x, whose root at b_max is taken
+    (plus a tick of travel and 5 cm)."""
+    s = closing_mps
+    k = g * s + b_max
+    x = (k + math.sqrt(k * k + 4.0 * g * brake * s)) / (2.0 * g)
+    return clearance_m + x * x / (2.0 * brake) + 0.05 + 0.02 * s
+
+
+def obstacle_reach_m(
+    closing_mps: float, clearance_m: float, accel_max_mps2: float, p: SafetyParams
+) -> float:
+    """Beyond this distance an obstacle's constraint cannot bind: its b exceeds
+    accel_max, the most any |u| <= accel_max can ask of it (closing speed at
+    most `closing_mps`: the agent's speed plus the obstacle's)."""
+    return _reach(closing_mps, clearance_m, accel_max_mps2, p.brake_mps2, p.gamma_per_s)
+
+
+def safe_accel(
+    u_law: Vec3,
+    pos: Vec3,
+    vel: Vec3,
+    surface: Sequence[SurfacePoint],
+    others: Sequence[tuple[Vec3, Vec3]],
+    obstacle_clearance_m: float,
+    vehicle_separation_m: float,
+    accel_max_mps2: float,
+    p: SafetyParams,
+    dt_s: float,
+) -> SafetyOutput:
+    """The filtered acceleration. `others`: (position, velocity) of the vehicles
+    heard; the caller may leave out those beyond `pair_reach_m`."""
+    rows: list[Row] = []
+    for sp in surface:
+        r = obstacle_row(pos, vel, sp, obstacle_clearance_m, p, dt_s)
+        if r is not None:
+            rows.append(r)
+    for q, w in others:
+        r = pair_row(pos, vel, q, w, vehicle_separation_m, p, dt_s)
+        if r is not None:
+            rows.append(r)
+    if pos[2] > p.floor_m:
+        rows.append(
+            _row(
+                0.0,
+                0.0,
+                1.0,
+                pos[2] - p.floor_m - abs(vel[2]) * dt_s,
+                vel,
+                p.brake_mps2,
+                p.gamma_per_s,
+            )
+        )
+    if not rows:
+        return SafetyOutput(u_law, False, False)
+    u = project(u_law, rows, accel_max_mps2)
+    if u is None:
+        s = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
+        k = min(1.0 / dt_s, accel_max_mps2 / s) if s > 0.0 else 0.0
+        return SafetyOutput((-k * vel[0], -k * vel[1], -k * vel[2]), True, True)
+    changed = (u[0] - u_law[0]) ** 2 + (u[1] - u_law[1]) ** 2 + (u[2] - u_law[2]) ** 2 > 1e-12
+    return SafetyOutput(u, changed, False)
+
+
+def pair_reach_m(
+    closing_mps: float, separation_m: float, accel_max_mps2: float, p: SafetyParams
+) -> float:
+    """Beyond this distance a neighbour's half of the pair constraint cannot bind
+    (closing speed at most `closing_mps`: the sum of both speeds)."""
+    return _reach(
+        closing_mps, separation_m, 2.0 * accel_max_mps2, 2.0 * p.brake_mps2, p.gamma_per_s
+    )

@@ -1,0 +1,119 @@
+"""Concave traps: telling that the safety filter holds a vehicle away from a slot it
+cannot reach, and the law that flies it out along an escape path (pure).
+
+A CBF filter stops an agent safely in front of a wall whose far side holds its
+slot, or in the bottom of a U-shaped cup (arXiv:2104.14895: the filter's own
+undesired equilibria), and stays there while the slot moves on. Detection: a
+tick is *held* when the filter took at least HELD_MPS2 off the law's command
+while the slot is more than TRAP_ERROR_M away; `held_s` counts held time
+(leaking back at the same rate when not held); a vehicle is *trapped* when
+`held_s` reaches DETECT_S and its slot error has not shrunk by PROGRESS_M
+since the hold began. The way out (world.paths) is a coarse path on the
+obstacles' signed distance to the slot, or to the reachable point nearest to it;
+`escape_accel` flies the agent along it (the filter still guards every tick).
+The vehicle leaves the trap when its slot is within EXIT_ERROR_M, or in sight
+(the straight segment clear), and reports the reason when no path exists.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from vehicle_sim.core.rotation import Vec3
+
+HELD_MPS2 = 0.5
+"""The filter removed at least this much of the law's command [m/s^2]."""
+TRAP_ERROR_M = 1.0
+"""Held with the slot farther than this [m] counts toward a trap."""
+DETECT_S = 2.0
+"""Held this long without progress: trapped [s]."""
+PROGRESS_M = 0.3
+"""Slot error shrinking by this much since the hold began is progress [m]."""
+EXIT_ERROR_M = 0.6
+"""Closer than this to the slot: out of the trap [m]."""
+REPLAN_S = 2.0
+"""An escape path is planned again after this long [s] (the slot moves)."""
+ESCAPE_SPEED_MPS = 1.5
+"""Speed along the escape path."""
+LOOKAHEAD_M = 0.8
+"""The carrot runs this far ahead of the agent along the path [m]."""
+
+
+class TrapState(NamedTuple):
+    held_s: float = 0.0
+    err_start_m: float = math.inf
+    """Slot error when the current hold began."""
+    trapped: bool = False
+    path_enu_m: tuple[Vec3, ...] = ()
+    """Escape waypoints (ENU) while trapped; the first is nearest the start."""
+    planned_t_s: float = -math.inf
+    reason: str = ""
+    """Why no full path was found ("" when it was, or not trapped)."""
+
+
+NOT_TRAPPED = TrapState()
+
+
+def update_hold(
+    st: TrapState, correction_mps2: float, slot_error_m: float, dt_s: float
+) -> TrapState:
+    """Count held time; flag the trap. Does nothing while already trapped."""
+    if st.trapped:
+        return st
+    held = correction_mps2 >= HELD_MPS2 and slot_error_m > TRAP_ERROR_M
+    if held:
+        start = slot_error_m if st.held_s <= 0.0 else st.err_start_m
+        held_s = st.held_s + dt_s
+    else:
+        held_s = max(0.0, st.held_s - dt_s)
+        start = st.err_start_m if held_s > 0.0 else math.inf
+    if held_s > 0.0 and slot_error_m < start - PROGRESS_M:
+        held_s, start = 0.0, math.inf  # it is getting there: not a trap
+    trapped = held_s >= DETECT_S
+    return TrapState(held_s, start, trapped, (), -math.inf, "")
+
+
+def carrot(path: tuple[Vec3, ...], pos: Vec3, lookahead_m: float) -> tuple[Vec3, tuple[Vec3, ...]]:
+    """The point `lookahead_m` ahead along the path from its point nearest pos,
+    and the path with the waypoints already passed dropped."""
+    if not path:
+        return pos, path
+    best_k, best_d = 0, math.inf
+    for k, w in enumerate(path):
+        d = math.dist(w, pos)
+        if d < best_d:
+            best_k, best_d = k, d
+    rest = path[best_k:]
+    left = lookahead_m
+    here = rest[0]
+    for w in rest[1:]:
+        seg = math.dist(here, w)
+        if seg >= left:
+            f = left / seg
+            return (
+                here[0] + f * (w[0] - here[0]),
+                here[1] + f * (w[1] - here[1]),
+                here[2] + f * (w[2] - here[2]),
+            ), rest
+        left -= seg
+        here = w
+    return rest[-1], rest
+
+
+def escape_accel(
+    pos: Vec3, vel: Vec3, target: Vec3, target_vel: Vec3, accel_max_mps2: float
+) -> Vec3:
+    """Fly toward `target` at up to ESCAPE_SPEED_MPS (faster by the target's own
+    velocity), a velocity loop of gain 2/s, limited to accel_max."""
+    dx, dy, dz = target[0] - pos[0], target[1] - pos[1], target[2] - pos[2]
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    speed = min(ESCAPE_SPEED_MPS, 1.5 * d)
+    k = speed / d if d > 1e-9 else 0.0
+    wx, wy, wz = target_vel[0] + k * dx, target_vel[1] + k * dy, target_vel[2] + k * dz
+    ux, uy, uz = 2.0 * (wx - vel[0]), 2.0 * (wy - vel[1]), 2.0 * (wz - vel[2])
+    n = math.sqrt(ux * ux + uy * uy + uz * uz)
+    if n > accel_max_mps2:
+        s = accel_max_mps2 / n
+        ux, uy, uz = ux * s, uy * s, uz * s
+    return (ux, uy, uz)
