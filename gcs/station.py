@@ -118,6 +118,8 @@ class GroundStation:
     signing_key: bytes | None = None
     """MAVLink 2 signing (protocol.signing): everything sent to the vehicles is
     signed, and only their messages signed with this key are taken in."""
+    safety: bool = True
+    """The vehicles fly with the safety filter (sent in the ScenarioConfig)."""
 
     def __post_init__(self) -> None:
         self.config_text: str | None = None
@@ -276,6 +278,7 @@ class GroundStation:
                     toml_text=self.config_text or self.scenario.source.read_text(encoding="utf-8"),
                     method=self.method,
                     obstacle_names=tuple(o.name for o in self.scenario.obstacles),
+                    safety=self.safety,
                 )
             )
         )
@@ -434,7 +437,10 @@ class GroundStation:
             if ticks and v not in self.lost  # a lost vehicle's last position is stale
         }
         positions = tuple((v, latest[v].agent_pos_enu_m) for v in sorted(latest))
-        self.pubs["proximity"].put(payloads.encode(payloads.Proximity(t_s=t, positions=positions)))
+        velocities = tuple((v, latest[v].agent_vel_enu_mps) for v in sorted(latest))
+        self.pubs["proximity"].put(
+            payloads.encode(payloads.Proximity(t_s=t, positions=positions, velocities=velocities))
+        )
 
     def run_realtime(
         self, speed: float = 1.0, progress: Callable[[float], None] | None = None

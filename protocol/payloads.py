@@ -459,16 +459,27 @@ class ClockTick(_Payload, frozen=True, kw_only=True):
 
 
 class Proximity(_Payload, frozen=True, kw_only=True):
-    """Real time: the vehicles' agent positions at `t_s` (see ClockTick.positions)."""
+    """Real time: the vehicles' agent positions at `t_s` (see ClockTick.agents)
+    and, in `velocities`, their agent velocities (the safety filter's pair
+    barriers need them; a receiver also brings each position to its own time).
+    `velocities` is empty or names exactly the vehicles of `positions`."""
 
     t_s: float
     positions: tuple[tuple[int, Vec3], ...]
+    velocities: tuple[tuple[int, Vec3], ...] = ()
 
     def __post_init__(self) -> None:
         n = "Proximity"
         _check_schema(n, self.schema)
         _set(self, "t_s", _real(f"{n}.t_s", self.t_s))
         _set(self, "positions", _positions(f"{n}.positions", self.positions))
+        _set(self, "velocities", _positions(f"{n}.velocities", self.velocities))
+        if self.velocities and sorted(v for v, _ in self.velocities) != sorted(
+            v for v, _ in self.positions
+        ):
+            raise PayloadError(
+                "fields", f"{n}.velocities must name the same vehicles as {n}.positions"
+            )
 
 
 SCENARIO_METHODS: Final = ("proposed", "apf")
@@ -476,15 +487,17 @@ MAX_SCENARIO_TEXT: Final = 60 * 1024
 
 
 class ScenarioConfig(_Payload, frozen=True, kw_only=True):
-    """The scenario file's text (formation schedule, topology, gains, disturbance)
-    and the avoidance method, so a vehicle on another machine needs no files; it
-    parses the text with the same loader (world.scenario) and rejects it if
+    """The scenario file's text (formation schedule, topology, gains, disturbance),
+    the avoidance method and whether the safety filter flies, so a vehicle on
+    another machine needs no files; it parses the text with the same loader (world.scenario) and rejects it if
     invalid. Obstacles travel separately as ObstacleMesh and ObstaclePoses;
     `obstacle_names` says which ones a vehicle must have before flying."""
 
     toml_text: str
     method: str
     obstacle_names: tuple[str, ...] = ()
+    safety: bool = True
+    """The safety filter onboard (off: the paper's law exactly)."""
 
     def __post_init__(self) -> None:
         n = "ScenarioConfig"
@@ -503,6 +516,8 @@ class ScenarioConfig(_Payload, frozen=True, kw_only=True):
         )
         _unique(f"{n}.obstacle_names", list(names))
         _set(self, "obstacle_names", names)
+        if type(self.safety) is not bool:
+            raise PayloadError("value", f"{n}.safety must be true or false")
 
 
 # ---------------------------------------------------------------- encode / decode

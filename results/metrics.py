@@ -22,6 +22,19 @@ numbers. The paper does not define its table metrics; ours:
 - safety_violations: entries into a prohibited zone (paper-notes item 2): two
   vehicles within r_u, or a vehicle within r_o of an obstacle surface, counted
   once per entry per pair (vehicle-vehicle or vehicle-obstacle).
+
+The safety filter's (all 0 / False when it is off):
+- filter_active_s: time during which the filter changed at least one
+  vehicle's command; infeasible_s: time during which some vehicle found no
+  command meeting every constraint and braked.
+- stuck_s: time during which at least one vehicle was flagged trapped (held by
+  the filter away from a slot it could not reach, vehicle_sim.formation.trap);
+  stuck_at_end: some vehicle still trapped at the last sample.
+- completed: the formation is assembled (every vehicle within
+  ASSEMBLED_TOLERANCE_M of its slot at once) at some sample of the last
+  COMPLETION_WINDOW_S of the run, and nobody is stuck at the end. (The sweep's
+  worlds keep every slot clear of obstacles at the end, so this is reachable.)
+- final_slot_error_m: the largest distance to its slot at the last sample.
 """
 
 from __future__ import annotations
@@ -35,6 +48,7 @@ import numpy as np
 from world.obstacles import MeshDistance
 
 ASSEMBLED_TOLERANCE_M = 0.1
+COMPLETION_WINDOW_S = 5.0
 SWITCH_WINDOW_S = 10.0
 SAFETY_DISTANCE_M = 0.7
 
@@ -119,7 +133,7 @@ def tracking_window(traj: Mapping[str, np.ndarray], tracking_start_s: float = 15
 
 def compute_metrics(
     traj: Mapping[str, np.ndarray], params: MetricParams = MetricParams()
-) -> dict[str, float | int | list[str]]:
+) -> dict[str, float | int | bool | list[str]]:
     """Every metric of a run from its trajectory arrays (see the module docstring)."""
     t = np.asarray(traj["t"], dtype=float)
     pos = np.asarray(traj["pos_enu_m"], dtype=float)
@@ -166,4 +180,28 @@ def compute_metrics(
         "max_speed_mps": float(speed.max()),
         "sim_time_s": float(t[-1] - t[0]) if len(t) else 0.0,
         "obstacles_interacted": interacted,
+        **safety_metrics(traj, t, err, dt),
+    }
+
+
+def safety_metrics(
+    traj: Mapping[str, np.ndarray], t: np.ndarray, err: np.ndarray, dt: float
+) -> dict[str, float | bool]:
+    """The safety filter's and the trap monitor's metrics (module docstring)."""
+    shape = err.shape
+
+    def flags(key: str) -> np.ndarray:
+        return np.asarray(traj[key], dtype=bool) if key in traj else np.zeros(shape, dtype=bool)
+
+    trapped = flags("trapped")
+    stuck_at_end = bool(trapped[-1].any()) if len(t) else False
+    assembled = np.asarray((err <= ASSEMBLED_TOLERANCE_M).all(axis=1), dtype=bool)
+    late = np.asarray(t >= (t[-1] - COMPLETION_WINDOW_S), dtype=bool) if len(t) else assembled
+    return {
+        "filter_active_s": float(flags("safety_active").any(axis=1).sum() * dt),
+        "infeasible_s": float(flags("infeasible").any(axis=1).sum() * dt),
+        "stuck_s": float(trapped.any(axis=1).sum() * dt),
+        "stuck_at_end": stuck_at_end,
+        "completed": bool(assembled[late].any()) and not stuck_at_end,
+        "final_slot_error_m": float(err[-1].max()) if len(t) else math.nan,
     }

@@ -48,9 +48,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         plots=not args.no_plots,
         progress=not args.quiet,
+        safety=args.safety,
     )
     con = Console()
-    con.print(f"[bold]{m['scenario']}[/] ({args.method}) -> {out}")
+    filt = "safety filter on" if args.safety else "safety filter off"
+    con.print(f"[bold]{m['scenario']}[/] ({args.method}, {filt}) -> {out}")
     for key in (
         "avoidance_time_s",
         "max_avoidance_speed_mps",
@@ -59,6 +61,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         "min_obstacle_clearance_m",
         "collisions",
         "safety_violations",
+        "filter_active_s",
+        "stuck_s",
+        "completed",
         "sim_time_s",
         "wall_time_s",
     ):
@@ -71,8 +76,61 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from swarm_sitl.runner import compare
 
     out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-compare"
-    compare(args.scenario, out, plots=not args.no_plots)
+    compare(args.scenario, out, plots=not args.no_plots, safety=args.safety)
     print(f"comparison written to {out}/comparison.md")
+    return 0
+
+
+def _on_off(text: str) -> bool:
+    """argparse type for --safety: on or off."""
+    if text not in ("on", "off"):
+        raise argparse.ArgumentTypeError(f"expected on or off, got {text!r}")
+    return text == "on"
+
+
+def _count(text: str) -> int:
+    """argparse type for a positive whole number."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
+    return value
+
+
+def _add_safety_arg(p: argparse.ArgumentParser, note: str = "") -> None:
+    p.add_argument(
+        "--safety",
+        type=_on_off,
+        default=True,
+        metavar="on|off",
+        help="the safety filter onboard each vehicle (default on; off: the paper's law "
+        "exactly)" + (f"; {note}" if note else ""),
+    )
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from swarm_sitl.sweep import run_sweep
+
+    tag = f"sweep-{args.seed}-{args.method}-{'on' if args.safety else 'off'}"
+    out = Path(args.out) if args.out else Path("runs") / tag
+    if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://")):
+        raise InputError(f"--scheduler must be an address like tcp://HOST:8786, got {args.scheduler!r}")
+    try:
+        run_sweep(
+            args.worlds,
+            args.seed,
+            out,
+            method=args.method,
+            safety=args.safety,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            progress=not args.quiet,
+        )
+    except (RuntimeError, OSError) as exc:
+        raise InputError(str(exc)) from None
+    print(f"sweep written to {out}/ (sweep.json, sweep.csv, summary.md, worlds/)")
     return 0
 
 
@@ -219,6 +277,7 @@ def _cmd_vehicle(args: argparse.Namespace) -> int:
         args.start,
         signing_key=key,
         impairment=impairment,
+        safety=args.safety,
     )
 
 
@@ -239,7 +298,13 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-gcs"
     fleet = args.fleet or f"fleet{args.port_offset}"
     gs = GroundStation(
-        scn, args.method, PortPlan(args.port_offset, host=args.host), fleet, out, signing_key=key
+        scn,
+        args.method,
+        PortPlan(args.port_offset, host=args.host),
+        fleet,
+        out,
+        signing_key=key,
+        safety=args.safety,
     )
     if key is not None:
         print("gcs: MAVLink 2 signing: all sent is signed, unsigned input refused", flush=True)
@@ -367,6 +432,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         signing_key_file=key_file,
         link_args=link,
         link_seed=args.link_seed,
+        safety=args.safety,
     )
 
 
@@ -491,12 +557,17 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--duration", type=_duration, help="override the scenario's duration [s]")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_safety_arg(r)
     r.set_defaults(func=_cmd_run)
 
     c = sub.add_parser("compare", help="run both methods; Table 2/3 beside the paper's")
     c.add_argument("scenario")
     c.add_argument("--out", help="output folder (default runs/SCENARIO-compare)")
     c.add_argument("--no-plots", action="store_true")
+    _add_safety_arg(
+        c, "on: three rows (the paper's law, the law with the safety filter, APF); off: the "
+        "paper's two"
+    )
     c.set_defaults(func=_cmd_compare)
 
     b = sub.add_parser("bench", help="benchmarks that print figures for this machine")
@@ -533,6 +604,14 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--speed", type=_duration, default=1.0, help="real-time factor (realtime clock)")
     _add_signing_arg(v, "sign both links and accept only signed, fresh messages")
     _add_link_args(v, "the vehicle")
+    v.add_argument(
+        "--safety",
+        type=_on_off,
+        default=None,
+        metavar="on|off",
+        help="the safety filter whatever the ground station says (default: as its "
+        "scenario config says, on unless `gcs --safety off`)",
+    )
     v.set_defaults(func=_cmd_vehicle)
 
     g = sub.add_parser("gcs", help="the ground station for a multi-process run")
@@ -558,6 +637,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--speed", type=_duration, default=1.0)
     _add_signing_arg(g, "sign every command and accept only signed vehicle messages")
     _add_web_args(g)
+    _add_safety_arg(g, "sent to the vehicles with the scenario")
     g.set_defaults(func=_cmd_gcs)
 
     la = sub.add_parser("launch", help="ground station + one process per vehicle")
@@ -576,7 +656,25 @@ def build_parser() -> argparse.ArgumentParser:
     _add_signing_arg(la, "the ground station and every vehicle sign and require signatures")
     _add_link_args(la, "every vehicle (seed S + vehicle id)")
     _add_web_args(la)
+    _add_safety_arg(la, "sent to the vehicles with the scenario")
     la.set_defaults(func=_cmd_launch)
+
+    sw = sub.add_parser("sweep", help="fly N random worlds in parallel and measure them")
+    sw.add_argument("--worlds", type=_count, default=200, help="how many worlds (default 200)")
+    sw.add_argument("--seed", type=int, default=1, help="the worlds' seed (default 1)")
+    sw.add_argument("--method", choices=("proposed", "apf"), default="proposed")
+    _add_safety_arg(sw)
+    sw.add_argument(
+        "--workers", type=_count, help="processes of the local pool (default: every core)"
+    )
+    sw.add_argument(
+        "--scheduler",
+        metavar="tcp://HOST:8786",
+        help="a Dask scheduler to run the worlds on (pip install 'swarm-sitl[dask]')",
+    )
+    sw.add_argument("--out", help="output folder (default runs/sweep-SEED-METHOD-safety)")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.set_defaults(func=_cmd_sweep)
 
     kg = sub.add_parser("keygen", help="write a new MAVLink 2 signing key file (mode 600)")
     kg.add_argument("file", type=Path, help="the key file to create (never overwritten)")

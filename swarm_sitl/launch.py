@@ -53,6 +53,7 @@ def launch(
     signing_key_file: Path | None = None,
     link_args: list[str] | None = None,
     link_seed: int = 0,
+    safety: bool = True,
 ) -> int:
     """web_args: the ground station's web flags (--web-host, --web-port, --no-web,
     --keep-open), passed on as they are. signing_key_file: --signing-key for
@@ -86,6 +87,8 @@ def launch(
                         str(scn.source),
                         "--method",
                         method,
+                        "--safety",
+                        "on" if safety else "off",
                         "--out",
                         str(out),
                         *common,

@@ -21,7 +21,6 @@ from results.metrics import compute_metrics
 from results.report import format_comparison_table, print_comparison_rich
 from results.writer import json_ready, metric_params, write_outputs
 from swarm_sitl.swarm import simulate
-from vehicle_sim.onboard import METHODS
 from world.scenario import Scenario, load_scenario
 
 
@@ -34,14 +33,16 @@ def run_one(
     plots: bool = True,
     console: Console | None = None,
     progress: bool = True,
+    safety: bool = True,
 ) -> dict[str, Any]:
-    """Simulate one scenario with one method; write the outputs if out_dir is given."""
+    """Simulate one scenario with one method, with or without the safety filter;
+    write the outputs if out_dir is given."""
     scn = load_scenario(scenario) if isinstance(scenario, str) else scenario
     total = scn.duration_s if duration_s is None else duration_s
     console = console or Console(stderr=True)
     t0 = time.perf_counter()
     with Progress(
-        TextColumn(f"[bold]{scn.name}[/] {method}"),
+        TextColumn(f"[bold]{scn.name}[/] {method}{'' if safety else ' (safety off)'}"),
         BarColumn(),
         TextColumn("{task.completed:.1f}/{task.total:.0f} s sim"),
         TimeElapsedColumn(),
@@ -57,11 +58,11 @@ def run_one(
                 bar.update(task, completed=t_s)
                 last[0] = t_s
 
-        rec = simulate(scn, method, duration_s=total, progress=tick)
+        rec = simulate(scn, method, duration_s=total, progress=tick, safety=safety)
     wall = time.perf_counter() - t0
     traj = rec.as_arrays(scn)
     traj["safety_distance_m"] = np.asarray(0.7)
-    metrics: dict[str, Any] = {"scenario": scn.name, "method": method}
+    metrics: dict[str, Any] = {"scenario": scn.name, "method": method, "safety": safety}
     metrics.update(compute_metrics(traj, metric_params(scn)))
     metrics["wall_time_s"] = wall
     metrics["real_time_factor"] = metrics["sim_time_s"] / wall if wall > 0 else math.inf
@@ -70,18 +71,37 @@ def run_one(
     return metrics
 
 
+COMPARE_RUNS = (
+    ("proposed", False, "proposed"),
+    ("proposed", True, "proposed + filter"),
+    ("apf", False, "apf"),
+)
+"""compare's rows: (method, safety filter, row label): the paper's law exactly,
+the paper's law with the safety filter, and the APF baseline (as the paper's)."""
+
+
 def compare(
-    scenario: str, out_dir: Path | None, *, plots: bool = True, console: Console | None = None
+    scenario: str,
+    out_dir: Path | None,
+    *,
+    plots: bool = True,
+    console: Console | None = None,
+    safety: bool = True,
 ) -> list[dict[str, Any]]:
-    """Both methods on one scenario; the Table 2/3 comparison beside the paper's."""
+    """The paper's law, the law with the safety filter (unless `safety` is off)
+    and APF on one scenario; the Table 2/3 comparison beside the paper's."""
     scn = load_scenario(scenario)
     console = console or Console()
     rows = []
-    for method in METHODS:
-        sub = out_dir / method if out_dir is not None else None
-        m = run_one(scn, method, sub, plots=plots)
+    for method, filtered, label in COMPARE_RUNS:
+        if filtered and not safety:
+            continue
+        folder = method + ("-filter" if filtered else "")
+        sub = out_dir / folder if out_dir is not None else None
+        m = run_one(scn, method, sub, plots=plots, safety=filtered)
         paper = scn.paper_results.get(method, {})
         row = dict(m)
+        row["method"] = label
         for k, v in paper.items():
             row[f"paper_{k}"] = v
         rows.append(row)

@@ -84,7 +84,7 @@ class ClockLoops:
         max_lag_s: float
         max_lag_at_s: float
         mission_cpu_start: tuple[float, float] | None
-        _others: tuple[object, list[tuple[float, float, float]]]
+        _others: tuple[object, list[tuple[float, float, float]], list[tuple[float, float, float]]]
 
         @property
         def t_s(self) -> float: ...
@@ -103,6 +103,7 @@ class ClockLoops:
             leader: LeaderState | None,
             others: list[tuple[float, float, float]],
             neighbour_agents: dict[int, AgentState],
+            others_vel: list[tuple[float, float, float]] | None = None,
         ) -> FormationInputs | None: ...
 
     def run_lockstep(self, should_stop: Callable[[], bool]) -> None:
@@ -171,9 +172,10 @@ class ClockLoops:
             fl.poll()
             leader = _leader(tick_msg.leader)
             others = [pos for vid, pos, _ in sorted(tick_msg.agents) if vid != self.vid]
+            others_vel = [vel for vid, _, vel in sorted(tick_msg.agents) if vid != self.vid]
             agents = {vid: AgentState(pos, vel) for vid, pos, vel in tick_msg.agents}
             self.send_telemetry()
-            self.step(self._inputs(leader, others, agents))
+            self.step(self._inputs(leader, others, agents, others_vel))
             self.publish_state()  # tick k + 1: also the report that tick k is done
 
     def run_realtime(
@@ -285,9 +287,22 @@ class ClockLoops:
             (vx + ax * d, vy + ay * d, vz + az * d),
             ls.acc_enu_mps2,
         )
-        if self._others[0] is not fl.proximity:  # once per proximity message
-            got = sorted(fl.proximity.positions) if fl.proximity is not None else []
-            self._others = (fl.proximity, [pos for vid, pos in got if vid != self.vid])
+        prox = fl.proximity
+        if self._others[0] is not prox:  # once per proximity message
+            got = sorted(prox.positions) if prox is not None else []
+            vel = dict(prox.velocities) if prox is not None else {}
+            self._others = (
+                prox,
+                [pos for vid, pos in got if vid != self.vid],
+                [vel.get(vid, (0.0, 0.0, 0.0)) for vid, _ in got if vid != self.vid],
+            )
+        others = self._others[1]
+        if prox is not None and prox.velocities:  # brought to this tick, as the leader
+            dp = t - prox.t_s
+            others = [
+                (p[0] + v[0] * dp, p[1] + v[1] * dp, p[2] + v[2] * dp)
+                for p, v in zip(others, self._others[2], strict=True)
+            ]
         agents = {}
         timeout_s = self.tunables().autopilot.neighbour_timeout_s
         for j, st in fl.latest_neighbour.items():
@@ -296,7 +311,7 @@ class ClockLoops:
                 continue  # a lost neighbour leaves the consensus term
             (qx, qy, qz), (ux, uy, uz) = st.agent_pos_enu_m, st.agent_vel_enu_mps
             agents[j] = AgentState((qx + ux * dj, qy + uy * dj, qz + uz * dj), st.agent_vel_enu_mps)
-        return self._inputs(leader, self._others[1], agents)
+        return self._inputs(leader, others, agents, self._others[2])
 
     def realtime_report(self) -> Any:
         """Leader latency (p50, p99), worst clock lag and the process's CPU share

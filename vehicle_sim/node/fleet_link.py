@@ -50,6 +50,8 @@ class FleetLink:
         self.rejected: dict[str, int] = defaultdict(int)
         self.scenario: Scenario | None = None
         self.method = "proposed"
+        self.safety = True
+        """The safety filter, as the ground station's ScenarioConfig says."""
         self.obstacle_names: tuple[str, ...] = ()
         self.meshes: dict[str, payloads.ObstacleMesh] = {}
         self.poses: payloads.ObstaclePoses | None = None
@@ -154,7 +156,7 @@ class FleetLink:
             if scn.n_vehicles < self.vid:
                 self.rejected[tag] += 1
                 return
-            self.scenario, self.method = scn, cfg.method
+            self.scenario, self.method, self.safety = scn, cfg.method, cfg.safety
             if cfg.obstacle_names != self.obstacle_names:
                 # obstacles built before (meshes and poses may come first) were
                 # filtered by the old names

@@ -57,6 +57,7 @@ from vehicle_sim.core.dynamics import landed_state
 from vehicle_sim.core.params import AirframeParams, VehicleParams
 from vehicle_sim.core.vehicle import initial_vehicle_state
 from vehicle_sim.formation.law import AgentState, LeaderState
+from vehicle_sim.formation.safety import SafetyParams
 from vehicle_sim.node.clocks import ClockLoops
 from vehicle_sim.node.fleet_link import FleetLink
 from vehicle_sim.node.mav_link import UdpMavLink
@@ -97,6 +98,9 @@ class VehicleProcess(ClockLoops):
     signing_key: bytes | None = None
     """MAVLink 2 signing (protocol.signing): both links sign what they send
     (link ids 0 and 1) and take in only fresh messages signed with this key."""
+    safety: bool | None = None
+    """The safety filter: on or off whatever the ground station says; None: as
+    its ScenarioConfig says."""
     impairment: Impairment | None = None
     """Loss and delay of what this vehicle receives (protocol.impair), applied
     independently to the zenoh mailbox and each MAVLink link (random streams
@@ -168,7 +172,9 @@ class VehicleProcess(ClockLoops):
         (periods whose common span is too long)."""
         self._in_nbrs: tuple[object, list[tuple[int, float]]] = (None, [])
         """(scenario, its topology's in-neighbours of this vehicle)."""
-        self._others: tuple[object, list[tuple[float, float, float]]] = (None, [])
+        self._others: tuple[
+            object, list[tuple[float, float, float]], list[tuple[float, float, float]]
+        ] = (None, [], [])
         """(proximity message, the other vehicles' positions in it)."""
         self._config_key: tuple[object, ...] | None = None
         self._config_cache: OnboardConfig | None = None
@@ -368,8 +374,10 @@ class VehicleProcess(ClockLoops):
         leader: LeaderState | None,
         others: list[tuple[float, float, float]],
         neighbour_agents: dict[int, AgentState],
+        others_vel: list[tuple[float, float, float]] | None = None,
     ) -> FormationInputs | None:
-        """`others`: the other vehicles' positions, in vehicle id order."""
+        """`others`: the other vehicles' positions, in vehicle id order (and
+        `others_vel` their velocities, for the safety filter)."""
         fl = self.fleet_link
         if fl is None or fl.scenario is None:
             return None
@@ -387,24 +395,30 @@ class VehicleProcess(ClockLoops):
         a_i0 = failsafe.leader_weight(
             scn.topology.leader_weights[i], len(neighbours), leader is not None
         )
-        return FormationInputs(offsets[i], leader, a_i0, neighbours, others)
+        return FormationInputs(offsets[i], leader, a_i0, neighbours, others, others_vel or ())
 
     def _config(self) -> OnboardConfig:
         """The core's configuration, rebuilt only when the scenario, the method or
         a parameter changed (it is read every tick)."""
         fl = self.fleet_link
         tun = self.tunables()  # refreshes the parameter version
+        safety = self.safety if self.safety is not None else fl is None or fl.safety
         key: tuple[object, ...] = (
             self.param_server.version,
             fl.method if fl is not None else None,
+            safety,
         )
         if self._config_key != key:
             if fl is not None and fl.scenario is not None:
-                cfg = onboard_config(fl.scenario, fl.method)
+                cfg = onboard_config(fl.scenario, fl.method, safety)
                 if self.param_server.sets:
-                    cfg = OnboardConfig(tun.vehicle, tun.formation, cfg.method, cfg.disturbance)
+                    cfg = OnboardConfig(
+                        tun.vehicle, tun.formation, cfg.method, cfg.disturbance, cfg.safety
+                    )
             else:
-                cfg = OnboardConfig(tun.vehicle, tun.formation, "proposed")
+                cfg = OnboardConfig(
+                    tun.vehicle, tun.formation, "proposed", safety=SafetyParams(enabled=safety)
+                )
             self._config_cache, self._config_key = cfg, key
         assert self._config_cache is not None
         return self._config_cache
@@ -537,6 +551,7 @@ def run_vehicle_cli(
     start_enu_m: tuple[float, float, float],
     signing_key: bytes | None = None,
     impairment: Impairment | None = None,
+    safety: bool | None = None,
 ) -> int:
     stop = {"flag": False}
 
@@ -559,6 +574,7 @@ def run_vehicle_cli(
             should_stop=lambda: stop["flag"],
             signing_key=signing_key,
             impairment=impairment,
+            safety=safety,
         )
     except Exception as exc:  # zenoh refused, or stopped while waiting for the router
         if stop["flag"]:
