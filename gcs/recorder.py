@@ -8,8 +8,9 @@ same metrics, plots and report apply (results.metrics, plots, report).
 Per sample and vehicle: LOCAL_POSITION_NED (position and velocity, about the
 fleet origin), ATTITUDE_QUATERNION, and two NAMED_VALUE / DEBUG_VECT messages
 the vehicles send for the formation: `FORM_AVD` (bit 0 avoiding, bit 1 within
-r_u of a vehicle, bit 2 within r_o of an obstacle, merged since the previous
-sample; sent only for a sample with a flag set, so a sample without one has
+r_u of a vehicle, bit 2 within r_o of an obstacle, bit 3 the safety filter
+changed the command, bit 4 trapped, bit 5 no safe command (braked), merged
+since the previous sample; sent only for a sample with a flag set, so a sample without one has
 none) and `DHAT` (the translational disturbance estimate, m/s^2, ENU).
 """
 
@@ -48,7 +49,7 @@ class TelemetryRecorder:
         kind = msg.get_type()
         self.counts[kind] += 1
         if kind == "NAMED_VALUE_FLOAT":
-            self.reports[vid][_name(msg.name)] = float(msg.value)
+            self.reports[vid][text_name(msg.name)] = float(msg.value)
             return
         if arrival_ms is not None:
             self._add_at(vid, msg, kind, arrival_ms)
@@ -61,9 +62,9 @@ class TelemetryRecorder:
             self.quat[vid][int(msg.time_boot_ms)] = frames.q_ned_frd_to_enu_flu(
                 (msg.q1, msg.q2, msg.q3, msg.q4)
             )
-        elif kind == "NAMED_VALUE_INT" and _name(msg.name) == AVOID_NAME:
+        elif kind == "NAMED_VALUE_INT" and text_name(msg.name) == AVOID_NAME:
             self.avoid[vid][int(msg.time_boot_ms)] = int(msg.value)
-        elif kind == "DEBUG_VECT" and _name(msg.name) == DHAT_NAME:
+        elif kind == "DEBUG_VECT" and text_name(msg.name) == DHAT_NAME:
             self.dhat[vid][int(msg.time_usec // 1000)] = (msg.x, msg.y, msg.z)
 
     def _add_at(self, vid: int, msg: Any, kind: str, ms: int) -> None:
@@ -72,9 +73,9 @@ class TelemetryRecorder:
             self.vel[vid][ms] = frames.ned_to_enu((msg.vx, msg.vy, msg.vz))
         elif kind == "ATTITUDE_QUATERNION":
             self.quat[vid][ms] = frames.q_ned_frd_to_enu_flu((msg.q1, msg.q2, msg.q3, msg.q4))
-        elif kind == "NAMED_VALUE_INT" and _name(msg.name) == AVOID_NAME:
+        elif kind == "NAMED_VALUE_INT" and text_name(msg.name) == AVOID_NAME:
             self.avoid[vid][ms] = self.avoid[vid].get(ms, 0) | int(msg.value)
-        elif kind == "DEBUG_VECT" and _name(msg.name) == DHAT_NAME:
+        elif kind == "DEBUG_VECT" and text_name(msg.name) == DHAT_NAME:
             self.dhat[vid][ms] = (msg.x, msg.y, msg.z)
 
     def resample(self, period_ms: int, until_ms: int) -> None:
@@ -140,6 +141,9 @@ class TelemetryRecorder:
             "avoiding": (flags & 1).astype(bool).reshape(len(t), n),
             "prohibited_vehicle": (flags & 2).astype(bool).reshape(len(t), n),
             "prohibited_obstacle": (flags & 4).astype(bool).reshape(len(t), n),
+            "safety_active": (flags & 8).astype(bool).reshape(len(t), n),
+            "trapped": (flags & 16).astype(bool).reshape(len(t), n),
+            "infeasible": (flags & 32).astype(bool).reshape(len(t), n),
             "dist_true_mps2": np.asarray(
                 [[scn.disturbance.at(x)[0]] * n for x in t], dtype=float
             ).reshape(len(t), n, 3),
@@ -172,7 +176,8 @@ def _hold(samples: dict[int, Any], grid: list[int]) -> dict[int, Any]:
     return out
 
 
-def _name(raw: Any) -> str:
+def text_name(raw: Any) -> str:
+    """A MAVLink name field as text (bytes or str, NUL padding dropped)."""
     if isinstance(raw, bytes):
         raw = raw.decode("ascii", "replace")
     return str(raw).rstrip("\x00")

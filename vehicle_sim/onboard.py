@@ -30,9 +30,11 @@ from vehicle_sim.formation.law import (
 )
 from vehicle_sim.formation.safety import SafetyParams, obstacle_reach_m, pair_reach_m, safe_accel
 from vehicle_sim.formation.trap import (
+    ESCAPE_SPEED_MPS,
     EXIT_ERROR_M,
     LOOKAHEAD_M,
     NOT_TRAPPED,
+    PREDICT_S,
     REPLAN_S,
     TrapState,
     carrot,
@@ -222,7 +224,7 @@ def _filtered(
         slot = (x0 + lx, y0 + ly, z0 + lz)
     command = accel_law
     if trap.trapped and slot is not None and leader is not None:
-        trap = _escape_plan(trap, t_s, pos, slot, obstacles, cfg)
+        trap = _escape_plan(trap, t_s, pos, slot, leader.vel_enu_mps, obstacles, cfg)
         if trap.trapped:
             target, path = carrot(trap.path_enu_m, pos, LOOKAHEAD_M)
             trap = trap._replace(path_enu_m=path)
@@ -244,8 +246,8 @@ def _filtered(
         u = out.accel_enu_mps2
         removed = math.dist(u, command)
         trap = update_hold(trap, removed, math.dist(slot, pos), dt)
-        if trap.trapped:
-            trap = _escape_plan(trap, t_s, pos, slot, obstacles, cfg)
+        if trap.trapped and leader is not None:
+            trap = _escape_plan(trap, t_s, pos, slot, leader.vel_enu_mps, obstacles, cfg)
     return out.accel_enu_mps2, trap, out.active, out.infeasible
 
 
@@ -254,11 +256,13 @@ def _escape_plan(
     t_s: float,
     pos: Vec3,
     slot: Vec3,
+    slot_vel: Vec3,
     obstacles: Sequence[Obstacle],
     cfg: OnboardConfig,
 ) -> TrapState:
     """Leave the trap when the slot is near or in sight; (re)plan the path out
-    every REPLAN_S or when it is used up."""
+    every REPLAN_S or when it is used up, to where the slot will be when the
+    vehicle could be there (at ESCAPE_SPEED_MPS, at most PREDICT_S ahead)."""
     if math.dist(pos, slot) < EXIT_ERROR_M:
         return NOT_TRAPPED
     due = t_s - trap.planned_t_s >= REPLAN_S or len(trap.path_enu_m) <= 1
@@ -267,7 +271,13 @@ def _escape_plan(
     clearance = _clearance(cfg)
     if in_sight(obstacles, t_s, pos, slot, clearance + 0.2):
         return NOT_TRAPPED
-    res = plan_path(obstacles, t_s, pos, slot, clearance)
+    ahead = min(PREDICT_S, math.dist(pos, slot) / ESCAPE_SPEED_MPS)
+    goal = (
+        slot[0] + slot_vel[0] * ahead,
+        slot[1] + slot_vel[1] * ahead,
+        slot[2] + slot_vel[2] * ahead,
+    )
+    res = plan_path(obstacles, t_s, pos, goal, clearance)
     return trap._replace(path_enu_m=res.waypoints_enu_m, planned_t_s=t_s, reason=res.reason)
 
 

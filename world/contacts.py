@@ -11,8 +11,9 @@ also gets the faces nearest to probe points `probe_m` ahead of the agent along
 its motion relative to the obstacle and along the law's command (their
 components tangent to the nearest face): each such triangle's closest point to
 the agent is an exact distance to part of the surface, hence one more valid
-constraint. Probes cost one fcl query each, only for concave obstacles in
-reach.
+constraint. A probe that went through a thin wall finds that wall's far side
+(the agent is behind that face): it is tried again nearer. Probes cost one fcl
+query each, only for concave obstacles in reach.
 """
 
 from __future__ import annotations
@@ -25,6 +26,10 @@ from vehicle_sim.core.rotation import Vec3
 from vehicle_sim.formation.law import ObstacleContact
 from vehicle_sim.formation.safety import SurfacePoint
 from world.obstacles import Obstacle
+
+PROBE_TRIES = 3
+"""A probe that lands beyond a wall is tried again at half the distance, this
+many times in all."""
 
 
 class Sensed(NamedTuple):
@@ -131,14 +136,21 @@ def surface_points(
             if tan is None:
                 continue
             gx, gy, gz = c * tan[0] + sn * tan[1], c * tan[1] - sn * tan[0], tan[2]
-            face = md.nearest_face(bx + probe_m * gx, by + probe_m * gy, bz + probe_m * gz)
+            reach = probe_m
+            for _ in range(PROBE_TRIES):
+                face = md.nearest_face(bx + reach * gx, by + reach * gy, bz + reach * gz)
+                (fx, fy, fz), d = md.closest_on_face(face, bx, by, bz)
+                # a face with the agent behind it lies beyond a wall (the probe
+                # went through): the wall's near side is closer, probe nearer
+                if (d >= 0.0) == (s.signed_distance_m >= 0.0):
+                    break
+                reach *= 0.5
+            else:
+                continue
             if face in seen:
                 continue
             seen.add(face)
-            (fx, fy, fz), d = md.closest_on_face(face, bx, by, bz)
-            # that face's own sign means nothing here; the nearest point's does
-            dist = abs(d) if s.signed_distance_m >= 0.0 else -abs(d)
             q = (ox + c * fx - sn * fy, oy + sn * fx + c * fy, oz + fz)
-            if abs(dist) < reach_m and math.dist(q, s.nearest_enu_m) > 1e-6:
-                out.append(SurfacePoint(q, dist, _surface_velocity(ob, q, t_s)))
+            if abs(d) < reach_m and math.dist(q, s.nearest_enu_m) > 1e-6:
+                out.append(SurfacePoint(q, d, _surface_velocity(ob, q, t_s)))
     return out

@@ -173,7 +173,7 @@ def _builtin(name: str) -> tuple[np.ndarray, np.ndarray]:
 
 def _draw_obstacle(
     rng: random.Random, kind: str, k: int, t_s: float, leader: LeaderTrajectory,
-    radius_m: float, d: Distribution,
+    radius_m: float, d: Distribution, world: str,
 ) -> tuple[PlacedObstacle, tuple[np.ndarray, np.ndarray] | None]:
     """One obstacle met by the leader at t_s; the mesh arrays when generated."""
     here = leader.at(t_s).pos_enu_m
@@ -222,7 +222,7 @@ def _draw_obstacle(
     name = f"{kind}-{k}"
     motion = ObstacleMotion(pos, vel, yaw if kind != "crossing" else 0.0, 0.0)
     if arrays is not None:
-        mesh = f"{name}.stl"
+        mesh = f"{world}-{name}.stl"
         ob = Obstacle(name, arrays[0], arrays[1], motion)
     else:
         import trimesh
@@ -284,6 +284,7 @@ def _accept(
 def generate_world(seed: int, index: int = 0, dist: Distribution = Distribution()) -> GeneratedWorld:
     """World `index` of the sweep seeded `seed` (the same pair, the same world)."""
     rng = random.Random(f"swarm-sitl world {seed} {index}")
+    name = f"world-{seed}-{index:04d}"
     n = rng.randint(*dist.vehicles)
     spacing = rng.uniform(*dist.spacing_m)
     shape = rng.choice(SHAPES)
@@ -324,7 +325,9 @@ def generate_world(seed: int, index: int = 0, dist: Distribution = Distribution(
     meshes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for k in keep:
         for _ in range(20):
-            cand, arrays = _draw_obstacle(rng, kinds[k], k + 1, stations[k], leader, radius, dist)
+            cand, arrays = _draw_obstacle(
+                rng, kinds[k], k + 1, stations[k], leader, radius, dist, name
+            )
             if _accept(cand, placed, plan, duration):
                 placed.append(cand)
                 if arrays is not None:
@@ -332,7 +335,6 @@ def generate_world(seed: int, index: int = 0, dist: Distribution = Distribution(
                 break
     leader_w, adj = random_topology(rng, n, dist.extra_edge_probability)
     disturbance = rng.uniform(0.3, 1.0) if rng.random() < dist.disturbance_probability else 0.0
-    name = f"world-{seed}-{index:04d}"
     text = _toml(name, seed, index, duration, leader, starts, phases, leader_w, adj, placed,
                  disturbance, f"{n} vehicles, {shape}, {path} path, {len(placed)} obstacles")
     return GeneratedWorld(name, seed, text, meshes)

@@ -2,10 +2,11 @@
 
 Weighted A* on a grid of `cell_m` cells anchored at the start, over the
 obstacles' signed distance at the planning time: a cell is free when its
-centre is at least `clearance_m + cell_m / 2` from every surface. Moves are the
-eight horizontal neighbours plus straight up and down, inside a box around
-start and goal (never below `z_min_m`), so a path may go around a wall or over
-it. The signed distance is 1-Lipschitz, so a cell whose neighbour is known to
+centre is at least `clearance_m + free_extra_m` from every surface. The search
+runs first in the start's horizontal plane (eight neighbours: around a wall or
+out of a cup), then, when that does not reach the goal, in 3-D (plus straight
+up and down: over it), inside a box around start and goal, never below
+`z_min_m`. The signed distance is 1-Lipschitz, so a cell whose neighbour is known to
 be d from the surface is at least d - step from it: free space far from every
 obstacle costs no distance query at all, and only cells near a surface ask
 fcl. When the goal (the slot) cannot be reached within `max_expansions`, or is
@@ -28,7 +29,13 @@ from world.obstacles import Obstacle
 @dataclass(frozen=True)
 class PathParams:
     cell_m: float = 0.4
-    max_expansions: int = 2500
+    max_expansions_flat: int = 3000
+    """Budget of the horizontal search [cells]."""
+    max_expansions: int = 2000
+    """Budget of the 3-D search [cells]."""
+    free_extra_m: float = 0.1
+    """A cell is free when its centre is clearance + this from every surface [m]
+    (narrow gates stay open; the safety filter, not the path, keeps the distance)."""
     z_min_m: float = 0.6
     """Lowest cell centre [m] (the ground is not an obstacle mesh)."""
     climb_m: float = 3.0
@@ -91,17 +98,47 @@ def plan_path(
     clearance_m: float,
     params: PathParams = PathParams(),
 ) -> PathResult:
-    """A path from start toward goal keeping `clearance_m` (see the module docstring)."""
+    """A path from start toward goal keeping `clearance_m`: first in the
+    horizontal plane of the start (cheap: around walls and cups), then, if that
+    does not reach the goal, in 3-D (over them). The better of the two when
+    neither reaches it (see the module docstring)."""
+    flat = _search(obstacles, t_s, start_enu_m, goal_enu_m, clearance_m, params, vertical=False)
+    if flat.reached:
+        return flat
+    full = _search(obstacles, t_s, start_enu_m, goal_enu_m, clearance_m, params, vertical=True)
+    if full.reached:
+        return full._replace(expansions=flat.expansions + full.expansions)
+    best = min(
+        (flat, full),
+        key=lambda r: math.dist(r.waypoints_enu_m[-1], goal_enu_m) if r.waypoints_enu_m else 1e9,
+    )
+    return best._replace(expansions=flat.expansions + full.expansions)
+
+
+def _search(
+    obstacles: Sequence[Obstacle],
+    t_s: float,
+    start_enu_m: Vec3,
+    goal_enu_m: Vec3,
+    clearance_m: float,
+    params: PathParams,
+    vertical: bool,
+) -> PathResult:
     h = params.cell_m
     sx, sy, sz = start_enu_m
     gx, gy, gz = goal_enu_m
-    free_m = clearance_m + 0.5 * h
+    if not vertical:
+        goal_enu_m = (gx, gy, sz)  # the plane's point under or over the goal
+        gz = sz
+    free_m = clearance_m + params.free_extra_m
     lo_x = min(sx, gx) - params.box_margin_m
     hi_x = max(sx, gx) + params.box_margin_m
     lo_y = min(sy, gy) - params.box_margin_m
     hi_y = max(sy, gy) + params.box_margin_m
     lo_z = max(params.z_min_m, min(sz, gz) - params.climb_m)
     hi_z = max(sz, gz) + params.climb_m
+    moves = _MOVES if vertical else _MOVES[:8]
+    budget = params.max_expansions if vertical else params.max_expansions_flat
 
     def where(c: tuple[int, int, int]) -> Vec3:
         return (sx + h * c[0], sy + h * c[1], sz + h * c[2])
@@ -113,6 +150,10 @@ def plan_path(
     lower: dict[tuple[int, int, int], float] = {
         start: signed_distance_lb(obstacles, t_s, start_enu_m, free_m + 2.0 * h)
     }
+    # a goal inside or near a surface: no free cell is nearer to it than its
+    # deficit (1-Lipschitz), so the first cell that near it counts as arriving
+    goal_sd = signed_distance_lb(obstacles, t_s, goal_enu_m, free_m + 2.0 * h)
+    arrive_m = h + max(0.0, free_m - goal_sd)
     cost = {start: 0.0}
     parent: dict[tuple[int, int, int], tuple[int, int, int]] = {}
     heap = [(params.weight * heuristic(start_enu_m), 0, start)]
@@ -121,7 +162,7 @@ def plan_path(
     best, best_h = start, heuristic(start_enu_m)
     expansions = 0
     end: tuple[int, int, int] | None = None
-    while heap and expansions < params.max_expansions:
+    while heap and expansions < budget:
         _, _, c = heapq.heappop(heap)
         if c in closed:
             continue
@@ -131,11 +172,11 @@ def plan_path(
         hc = heuristic(pc)
         if hc < best_h:
             best, best_h = c, hc
-        if hc <= h:
+        if hc <= arrive_m:
             end = c
             break
         lb_c = lower[c]
-        for dx, dy, dz, step in _MOVES:
+        for dx, dy, dz, step in moves:
             n = (c[0] + dx, c[1] + dy, c[2] + dz)
             if n in closed:
                 continue
@@ -145,10 +186,8 @@ def plan_path(
             lb = lower.get(n)
             if lb is None:
                 chained = lb_c - step * h
-                lb = (
-                    chained
-                    if chained >= free_m
-                    else signed_distance_lb(obstacles, t_s, pn, free_m + 2.0 * h)
+                lb = chained if chained >= free_m else signed_distance_lb(
+                    obstacles, t_s, pn, free_m + 2.0 * h
                 )
                 lower[n] = lb
             if lb < free_m:
@@ -167,7 +206,8 @@ def plan_path(
     cells.reverse()
     points = [where(c) for c in cells]
     if reached:
-        points.append(goal_enu_m)
+        if arrive_m <= h:
+            points.append(goal_enu_m)
         reason = ""
     elif last == start:
         reason = "no free cell nearer the slot: boxed in"
@@ -175,8 +215,7 @@ def plan_path(
         reason = "slot unreachable (enclosed): heading for the reachable point nearest it"
     else:
         reason = (
-            f"no path within {params.max_expansions} cells: heading for the reachable "
-            "point nearest the slot"
+            f"no path within {budget} cells: heading for the reachable point nearest the slot"
         )
     return PathResult(tuple(points), reached, reason, expansions)
 

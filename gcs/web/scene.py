@@ -19,7 +19,8 @@ Vehicle models are drawn `MODEL_SPAN_M` across (the simulated airframe is
 0.12 m across, too small to see in a 60 m scene); the slots are grey dots. A vehicle closer than the
 safety distance (0.7 m) to another, or closer than its contact distance
 (`body_radius_m`) to an obstacle surface, is drawn red and larger in the same
-round its telemetry shows it; inside an obstacle's prohibited zone, orange.
+round its telemetry shows it; inside an obstacle's prohibited zone, orange; held
+by its safety filter in a concave trap (FORM_AVD's trapped bit), violet.
 Obstacle zones are drawn by pushing each vertex out along its normal: an
 approximation of the true offset surface (exact for spheres).
 """
@@ -41,6 +42,8 @@ from world.obstacles import MeshDistance
 MODEL_SPAN_M = 0.4
 ALERT_RGB = (230, 20, 20)
 WARN_RGB = (255, 140, 0)
+TRAPPED_RGB = (150, 40, 220)
+"""A vehicle its safety filter holds in a concave trap (violet)."""
 BACKGROUND_RGB = (255, 255, 255)
 LEADER_RGB = (230, 170, 0)
 SLOT_RGB = (150, 150, 150)
@@ -146,7 +149,7 @@ class SceneFrame:
     """(M,)."""
     alert: np.ndarray
     """(N,) int: 0 fine, 1 inside an obstacle's prohibited zone, 2 separation
-    below the safety distance or obstacle contact."""
+    below the safety distance or obstacle contact, 3 trapped (and none of those)."""
     trail_enu_m: np.ndarray
     """(N, K, 3) oldest first, newest last (NaN: no point yet)."""
 
@@ -409,6 +412,7 @@ class FleetScene:
         q = np.where(have[:, None] & ~np.isnan(f.q_wxyz[:, :1]), f.q_wxyz, (1.0, 0, 0, 0))
         colours = self.colours.copy()
         colours[f.alert == 1] = WARN_RGB
+        colours[f.alert == 3] = TRAPPED_RGB
         colours[f.alert == 2] = ALERT_RGB
         scales = np.where(have, np.where(f.alert == 2, ALERT_SCALE, 1.0), 0.0).astype(np.float32)
         with self.server.atomic():

@@ -34,6 +34,7 @@ import viser
 
 from gcs.commands import PendingCommand
 from gcs.mav_hub import HEARTBEAT_TIMEOUT_S
+from gcs.recorder import AVOID_NAME, text_name
 from gcs.web.control import CommandQueue, execute, next_phase
 from gcs.web.panel import FleetRow, LivePanel, PlotHistory
 from gcs.web.scene import (
@@ -59,6 +60,10 @@ PLOT_PERIOD_S = 0.5
 IDLE_PERIOD_S = 1.0  # scene refresh with no browser connected
 HISTORY_PERIOD_S = 0.25  # of mission time
 SAFETY_DISTANCE_M = 0.7
+TRAPPED_BIT = 16
+"""FORM_AVD's trapped bit (gcs.recorder)."""
+TRAPPED_HOLD_S = 0.5
+"""A trapped flag counts this long after its sample [s of mission time]."""
 
 
 def scene_for(server: viser.ViserServer, scn: Scenario, n: int | None = None) -> FleetScene:
@@ -122,6 +127,8 @@ class WebView:
         self.sample_t_s = np.full(n, nan)
         self.battery_pct = np.full(n, -1, dtype=np.int64)
         self.battery_v = np.full(n, nan)
+        self.trapped_t_s = np.full(n, -math.inf)
+        """Mission time of each vehicle's last FORM_AVD with its trapped bit set."""
         self.trail = TrailBuffer(n)
         self.history = PlotHistory(n)
         self._next_round = self._next_panel = self._next_plot = -math.inf
@@ -157,10 +164,20 @@ class WebView:
             self.battery_pct[i] = msg.battery_remaining
             if msg.voltage_battery != 0xFFFF:
                 self.battery_v[i] = msg.voltage_battery / 1000.0
+        elif kind == "NAMED_VALUE_INT" and text_name(msg.name) == AVOID_NAME:
+            if int(msg.value) & TRAPPED_BIT:
+                self.trapped_t_s[i] = (
+                    msg.time_ms / 1000.0 if self.lockstep else self.mission_time_s()
+                )
         elif kind == "BATTERY_STATUS":
             self.battery_pct[i] = msg.battery_remaining
             if msg.voltages[0] != 0xFFFF:
                 self.battery_v[i] = msg.voltages[0] / 1000.0
+
+    def trapped_now(self, t_s: float) -> np.ndarray:
+        """(N,) bool: flagged trapped within the last TRAPPED_HOLD_S (the flag
+        comes with the 25 Hz samples that have one set)."""
+        return np.asarray(t_s - self.trapped_t_s <= TRAPPED_HOLD_S)
 
     def mission_time_s(self) -> float:
         st = self.station
@@ -229,6 +246,8 @@ class WebView:
         alert = alert_levels(
             nearest, clearance, SAFETY_DISTANCE_M, self.contact_m, self.obstacle_prohibited_m
         )
+        trapped = self.trapped_now(t)
+        alert[(alert == 0) & trapped] = 3
         err = self._tracking_error_m(scn, pos)
         self.trail.add(t, pos)
         frame = SceneFrame(
@@ -287,6 +306,8 @@ class WebView:
             if pct >= 0 and math.isfinite(self.battery_v[i]):
                 batt += f" {self.battery_v[i]:.2f} V"
             mode = mode_name(*decode_px4_custom_mode(link.custom_mode))
+            if self.trapped_now(t)[i]:
+                mode += " · TRAPPED"
             rows.append(
                 FleetRow(
                     vid, link.armed, mode, batt, f"{'ok' if ok else 'LOST'} {age:.1f} s", ok, err[i]

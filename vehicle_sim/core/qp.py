@@ -153,16 +153,18 @@ def _violated(x: float, y: float, z: float, rows: list[Row], tol: float) -> list
 
 def project(u_hat: Vec3, rows: list[Row], u_max: float) -> Vec3 | None:
     """The u nearest u_hat with a_k . u <= b_k for every row and |u| <= u_max;
-    None when no such u exists. u_hat outside the ball is first scaled onto it."""
+    None when no such u exists."""
     ux, uy, uz = u_hat
-    n2 = ux * ux + uy * uy + uz * uz
-    if n2 > u_max * u_max:
-        s = u_max / math.sqrt(n2)
-        ux, uy, uz = ux * s, uy * s, uz * s
     start: Vec3 = (ux, uy, uz)
     working = _violated(ux, uy, uz, rows, 0.0)
-    if not working:
+    n2 = ux * ux + uy * uy + uz * uz
+    if not working and n2 <= u_max * u_max:
         return start
+    if not working:  # outside the ball only: its radial projection, if that is feasible
+        s = u_max / math.sqrt(n2)
+        if not _violated(ux * s, uy * s, uz * s, rows, FEAS_TOL):
+            return (ux * s, uy * s, uz * s)
+        working = _violated(ux * s, uy * s, uz * s, rows, FEAS_TOL)
     if len(working) == 1:  # the common case, in closed form
         ax, ay, az, b = working[0]
         aa = ax * ax + ay * ay + az * az

@@ -32,10 +32,12 @@ PROGRESS_M = 0.3
 """Slot error shrinking by this much since the hold began is progress [m]."""
 EXIT_ERROR_M = 0.6
 """Closer than this to the slot: out of the trap [m]."""
-REPLAN_S = 2.0
+REPLAN_S = 3.0
 """An escape path is planned again after this long [s] (the slot moves)."""
 ESCAPE_SPEED_MPS = 1.5
 """Speed along the escape path."""
+PREDICT_S = 8.0
+"""The escape path leads to where the slot will be this far ahead at most [s]."""
 LOOKAHEAD_M = 0.8
 """The carrot runs this far ahead of the agent along the path [m]."""
 

@@ -447,6 +447,9 @@ class VehicleProcess(ClockLoops):
             int(info.avoiding)
             | int(info.prohibited_vehicle) << 1
             | int(info.prohibited_obstacle) << 2
+            | int(info.safety_active) << 3
+            | int(info.trapped) << 4
+            | int(info.infeasible) << 5
         )
         body = self.state.vehicle.body
         if events.changed(ap_before, self.ap, landed_before, body.landed):
