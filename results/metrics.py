@@ -35,6 +35,10 @@ The safety filter's (all 0 / False when it is off):
   COMPLETION_WINDOW_S of the run, and nobody is stuck at the end. (The sweep's
   worlds keep every slot clear of obstacles at the end, so this is reachable.)
 - final_slot_error_m: the largest distance to its slot at the last sample.
+- max_tracker_error_m: the largest distance between a rigid body and the
+  reference agent it tracks, once above 0.5 m (in-process runs only: the agent
+  is not in the telemetry). The filter keeps the agent out of the zones; its
+  margins must cover this for the body to stay out as well.
 """
 
 from __future__ import annotations
@@ -194,6 +198,13 @@ def safety_metrics(
         return np.asarray(traj[key], dtype=bool) if key in traj else np.zeros(shape, dtype=bool)
 
     trapped = flags("trapped")
+    tracker = math.nan
+    if "agent_pos_enu_m" in traj and len(t):
+        gap = np.linalg.norm(
+            np.asarray(traj["pos_enu_m"]) - np.asarray(traj["agent_pos_enu_m"]), axis=2
+        )
+        airborne = np.asarray(traj["pos_enu_m"])[:, :, 2] > 0.5  # take-off's lag left out
+        tracker = float(gap[airborne].max()) if airborne.any() else math.nan
     stuck_at_end = bool(trapped[-1].any()) if len(t) else False
     assembled = np.asarray((err <= ASSEMBLED_TOLERANCE_M).all(axis=1), dtype=bool)
     late = np.asarray(t >= (t[-1] - COMPLETION_WINDOW_S), dtype=bool) if len(t) else assembled
@@ -204,4 +215,5 @@ def safety_metrics(
         "stuck_at_end": stuck_at_end,
         "completed": bool(assembled[late].any()) and not stuck_at_end,
         "final_slot_error_m": float(err[-1].max()) if len(t) else math.nan,
+        "max_tracker_error_m": tracker,
     }

@@ -15,10 +15,25 @@ from rich.table import Table
 from results.writer import json_ready
 
 CSV_FIELDS = (
-    "collisions", "safety_violations", "completed", "stuck_at_end", "stuck_s",
-    "filter_active_s", "infeasible_s", "max_tracking_error_m", "mean_tracking_error_m",
-    "final_slot_error_m", "min_separation_m", "min_obstacle_clearance_m", "avoidance_time_s",
-    "vehicles", "obstacles", "moving_obstacles", "sim_time_s", "wall_time_s", "setup_time_s",
+    "collisions",
+    "safety_violations",
+    "completed",
+    "stuck_at_end",
+    "stuck_s",
+    "filter_active_s",
+    "infeasible_s",
+    "max_tracking_error_m",
+    "mean_tracking_error_m",
+    "final_slot_error_m",
+    "min_separation_m",
+    "min_obstacle_clearance_m",
+    "avoidance_time_s",
+    "vehicles",
+    "obstacles",
+    "moving_obstacles",
+    "sim_time_s",
+    "wall_time_s",
+    "setup_time_s",
 )
 SUMMARY_ROWS = (
     ("worlds", "worlds", "{:.0f}"),
@@ -93,18 +108,32 @@ def _plots(out_dir: Path, rows: list[dict[str, Any]]) -> None:
     fig, axes = plt.subplots(2, 3, figsize=(13, 7))
     for ax, key, label in zip(
         axes.flat[:5],
-        ("max_tracking_error_m", "min_obstacle_clearance_m", "min_separation_m", "stuck_s",
-         "final_slot_error_m"),
-        ("max tracking error [m]", "min obstacle clearance [m]", "min separation [m]",
-         "stuck time [s]", "final slot error [m]"),
+        (
+            "max_tracking_error_m",
+            "min_obstacle_clearance_m",
+            "min_separation_m",
+            "stuck_s",
+            "final_slot_error_m",
+        ),
+        (
+            "max tracking error [m]",
+            "min obstacle clearance [m]",
+            "min separation [m]",
+            "stuck time [s]",
+            "final slot error [m]",
+        ),
         strict=True,
     ):
         ax.hist(col(key), bins=30)
         ax.set_xlabel(label)
         ax.set_ylabel("worlds")
     ax = axes.flat[5]
-    ax.scatter([m["vehicles"] * m["sim_time_s"] for m in ms], col("wall_time_s"),
-               c=[m["obstacles"] for m in ms], s=12)
+    ax.scatter(
+        [m["vehicles"] * m["sim_time_s"] for m in ms],
+        col("wall_time_s"),
+        c=[m["obstacles"] for m in ms],
+        s=12,
+    )
     ax.set_xlabel("vehicle-seconds")
     ax.set_ylabel("wall time [s] (colour: obstacles)")
     fig.tight_layout()

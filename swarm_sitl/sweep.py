@@ -64,7 +64,9 @@ def fly_world(task: WorldTask) -> dict[str, Any]:
     rec = simulate(scn, task.method, safety=task.safety)
     traj = rec.as_arrays(scn)
     metrics: dict[str, Any] = {
-        "scenario": scn.name, "method": task.method, "safety": task.safety,
+        "scenario": scn.name,
+        "method": task.method,
+        "safety": task.safety,
     }
     metrics.update(compute_metrics(traj, metric_params(scn)))
     metrics["wall_time_s"] = time.perf_counter() - t1
@@ -173,8 +175,10 @@ def summarise(
         # wall = a * vehicle-seconds + b * vehicle-seconds * obstacles (least squares)
         design = np.stack([veh_s, veh_s * obst], axis=1)
         (a, b), *_ = np.linalg.lstsq(design, fly, rcond=None)
-        cost = {"ms_per_vehicle_second": 1e3 * float(a),
-                "ms_per_vehicle_second_per_obstacle": 1e3 * float(b)}
+        cost = {
+            "ms_per_vehicle_second": 1e3 * float(a),
+            "ms_per_vehicle_second_per_obstacle": 1e3 * float(b),
+        }
     return {
         "worlds": n,
         "collision_free_pct": pct(lambda m: m["collisions"] == 0),
@@ -189,8 +193,10 @@ def summarise(
         "workers": workers,
         "scheduler": scheduler,
         "failing": [
-            r["scenario"] for r in rows
-            if r["metrics"]["collisions"] or r["metrics"]["safety_violations"]
+            r["scenario"]
+            for r in rows
+            if r["metrics"]["collisions"]
+            or r["metrics"]["safety_violations"]
             or not r["metrics"]["completed"]
         ],
         **cost,

@@ -69,6 +69,8 @@ class Distribution:
     """Weights of KINDS."""
     mover_speed_mps: tuple[float, float] = (0.15, 0.5)
     disturbance_probability: float = 0.5
+    lead_in_s: float = 5.0
+    """The safe start's window: no obstacle near a vehicle or slot this long [s]."""
     settle_s: float = 10.0
     """The flight lasts this long after the leader and its formation's radius
     have passed the last obstacle [s]."""
@@ -123,7 +125,9 @@ def offsets(shape: str, n: int, spacing_m: float) -> list[Vec3]:
     return out
 
 
-def random_topology(rng: random.Random, n: int, extra_p: float) -> tuple[list[float], list[list[float]]]:
+def random_topology(
+    rng: random.Random, n: int, extra_p: float
+) -> tuple[list[float], list[list[float]]]:
     """(leader weights, adjacency): a random tree from the leader plus extra edges."""
     order = list(range(n))
     rng.shuffle(order)
@@ -145,17 +149,28 @@ def random_topology(rng: random.Random, n: int, extra_p: float) -> tuple[list[fl
 def leader_path(rng: random.Random, kind: str, speed_mps: float) -> LeaderTrajectory:
     z = FLIGHT_Z_M
     if kind == "straight":
-        return LeaderTrajectory((0.0, 0.0, z), (speed_mps, 0.0, 0.0), (0.0, 0.0, 0.0),
-                                (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        return LeaderTrajectory(
+            (0.0, 0.0, z), (speed_mps, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+        )
     if kind == "sine":
         amp, omega = rng.uniform(1.0, 2.0), rng.uniform(0.08, 0.15)
-        return LeaderTrajectory((0.0, 0.0, z), (speed_mps, 0.0, 0.0), (0.0, amp, 0.0),
-                                (0.0, omega, 0.0), (0.0, 0.0, 0.0))
+        return LeaderTrajectory(
+            (0.0, 0.0, z),
+            (speed_mps, 0.0, 0.0),
+            (0.0, amp, 0.0),
+            (0.0, omega, 0.0),
+            (0.0, 0.0, 0.0),
+        )
     radius = rng.uniform(15.0, 30.0) * rng.choice((-1.0, 1.0))
     omega = speed_mps / abs(radius)
     # x = R sin(wt), y = r (1 - cos(wt)): a circle through the origin, heading +x
-    return LeaderTrajectory((0.0, radius, z), (0.0, 0.0, 0.0), (abs(radius), -radius, 0.0),
-                            (omega, omega, 0.0), (0.0, math.pi / 2.0, 0.0))
+    return LeaderTrajectory(
+        (0.0, radius, z),
+        (0.0, 0.0, 0.0),
+        (abs(radius), -radius, 0.0),
+        (omega, omega, 0.0),
+        (0.0, math.pi / 2.0, 0.0),
+    )
 
 
 def _heading(leader: LeaderTrajectory, t_s: float) -> float:
@@ -172,8 +187,14 @@ def _builtin(name: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _draw_obstacle(
-    rng: random.Random, kind: str, k: int, t_s: float, leader: LeaderTrajectory,
-    radius_m: float, d: Distribution, world: str,
+    rng: random.Random,
+    kind: str,
+    k: int,
+    t_s: float,
+    leader: LeaderTrajectory,
+    radius_m: float,
+    d: Distribution,
+    world: str,
 ) -> tuple[PlacedObstacle, tuple[np.ndarray, np.ndarray] | None]:
     """One obstacle met by the leader at t_s; the mesh arrays when generated."""
     here = leader.at(t_s).pos_enu_m
@@ -262,11 +283,15 @@ class _Plan(NamedTuple):
 
 
 def _accept(
-    cand: PlacedObstacle, placed: Sequence[PlacedObstacle], plan: _Plan, duration_s: float
+    cand: PlacedObstacle,
+    placed: Sequence[PlacedObstacle],
+    plan: _Plan,
+    duration_s: float,
+    lead_in_s: float,
 ) -> bool:
     """Safe start, reachable end, and room between obstacles (module docstring)."""
     ob = cand.obstacle
-    early = [0.5 * k for k in range(11)]  # the first 5 s
+    early = [0.5 * k for k in range(int(2 * lead_in_s) + 1)]
     for t in early:
         offs = plan.phases[0][1]
         if not all(_clear(ob, t, p, 2.0) for p in (*plan.starts, *_slots(plan.leader, offs, t))):
@@ -281,7 +306,9 @@ def _accept(
     return all(_apart(ob, p.obstacle, times, 1.5 if moving else 1.0) for p in placed)
 
 
-def generate_world(seed: int, index: int = 0, dist: Distribution = Distribution()) -> GeneratedWorld:
+def generate_world(
+    seed: int, index: int = 0, dist: Distribution = Distribution()
+) -> GeneratedWorld:
     """World `index` of the sweep seeded `seed` (the same pair, the same world)."""
     rng = random.Random(f"swarm-sitl world {seed} {index}")
     name = f"world-{seed}-{index:04d}"
@@ -297,7 +324,7 @@ def generate_world(seed: int, index: int = 0, dist: Distribution = Distribution(
     kinds = rng.choices(KINDS, weights=dist.kind_weights, k=n_obstacles)
     # stations along the path: blocking shapes at least 6 m apart, the rest anywhere
     stations: list[float] = []
-    first = 5.0 + (radius + 3.0) / speed  # clear of the start (module docstring)
+    first = dist.lead_in_s + (radius + 3.0) / speed  # clear of the start (module docstring)
     t = first
     for kind in kinds:
         if kind in ("wall", "cup", "gate"):
@@ -328,15 +355,27 @@ def generate_world(seed: int, index: int = 0, dist: Distribution = Distribution(
             cand, arrays = _draw_obstacle(
                 rng, kinds[k], k + 1, stations[k], leader, radius, dist, name
             )
-            if _accept(cand, placed, plan, duration):
+            if _accept(cand, placed, plan, duration, dist.lead_in_s):
                 placed.append(cand)
                 if arrays is not None:
                     meshes[cand.mesh] = arrays
                 break
     leader_w, adj = random_topology(rng, n, dist.extra_edge_probability)
     disturbance = rng.uniform(0.3, 1.0) if rng.random() < dist.disturbance_probability else 0.0
-    text = _toml(name, seed, index, duration, leader, starts, phases, leader_w, adj, placed,
-                 disturbance, f"{n} vehicles, {shape}, {path} path, {len(placed)} obstacles")
+    text = _toml(
+        name,
+        seed,
+        index,
+        duration,
+        leader,
+        starts,
+        phases,
+        leader_w,
+        adj,
+        placed,
+        disturbance,
+        f"{n} vehicles, {shape}, {path} path, {len(placed)} obstacles",
+    )
     return GeneratedWorld(name, seed, text, meshes)
 
 
@@ -345,9 +384,18 @@ def _vec(v: Sequence[float]) -> str:
 
 
 def _toml(
-    name: str, seed: int, index: int, duration_s: float, leader: LeaderTrajectory,
-    starts: Sequence[Vec3], phases: Sequence[tuple[float, list[Vec3]]], leader_w: list[float],
-    adj: list[list[float]], placed: Sequence[PlacedObstacle], disturbance: float, what: str,
+    name: str,
+    seed: int,
+    index: int,
+    duration_s: float,
+    leader: LeaderTrajectory,
+    starts: Sequence[Vec3],
+    phases: Sequence[tuple[float, list[Vec3]]],
+    leader_w: list[float],
+    adj: list[list[float]],
+    placed: Sequence[PlacedObstacle],
+    disturbance: float,
+    what: str,
 ) -> str:
     lines = [
         f"# Generated by swarm-sitl sweep (world.generate): seed {seed}, world {index}.",
@@ -366,19 +414,40 @@ def _toml(
     for p in starts:
         lines += ["[[vehicles]]", f"initial_enu_m = {_vec(p)}"]
     for start, offs in phases:
-        lines += ["", "[[formation]]", f"start_s = {start}",
-                  "offsets_enu_m = [" + ", ".join(_vec(o) for o in offs) + "]"]
-    lines += ["", "[topology]", f"leader_weights = {_vec(leader_w)}",
-              "adjacency = [" + ", ".join(_vec(r) for r in adj) + "]", ""]
+        lines += [
+            "",
+            "[[formation]]",
+            f"start_s = {start}",
+            "offsets_enu_m = [" + ", ".join(_vec(o) for o in offs) + "]",
+        ]
     lines += [
-        "[gains]", "beta = 3.0", "vehicle_gain_mps2 = 4.0", "obstacle_gain_mps2 = 6.0",
-        "vehicle_zone_m = [0.55, 0.95]", "obstacle_zone_m = [0.25, 1.4]", 'profile = "paper_bump"',
-        "apf_gain = 0.5", "apf_influence_m = 1.4", "",
+        "",
+        "[topology]",
+        f"leader_weights = {_vec(leader_w)}",
+        "adjacency = [" + ", ".join(_vec(r) for r in adj) + "]",
+        "",
+    ]
+    lines += [
+        "[gains]",
+        "beta = 3.0",
+        "vehicle_gain_mps2 = 4.0",
+        "obstacle_gain_mps2 = 6.0",
+        "vehicle_zone_m = [0.55, 0.95]",
+        "obstacle_zone_m = [0.25, 1.4]",
+        'profile = "paper_bump"',
+        "apf_gain = 0.5",
+        "apf_influence_m = 1.4",
+        "",
     ]
     if disturbance > 0.0:
         amp = _vec((-0.3 * disturbance, 0.2 * disturbance, 0.2 * disturbance))
-        lines += ["[disturbance]", f"acc_amplitude_mps2 = {amp}",
-                  f"ang_amplitude_radps2 = {amp}", "omega_radps = 0.1", ""]
+        lines += [
+            "[disturbance]",
+            f"acc_amplitude_mps2 = {amp}",
+            f"ang_amplitude_radps2 = {amp}",
+            "omega_radps = 0.1",
+            "",
+        ]
     for ob in placed:
         lines += [
             "[[obstacles]]",

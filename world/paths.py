@@ -186,8 +186,10 @@ def _search(
             lb = lower.get(n)
             if lb is None:
                 chained = lb_c - step * h
-                lb = chained if chained >= free_m else signed_distance_lb(
-                    obstacles, t_s, pn, free_m + 2.0 * h
+                lb = (
+                    chained
+                    if chained >= free_m
+                    else signed_distance_lb(obstacles, t_s, pn, free_m + 2.0 * h)
                 )
                 lower[n] = lb
             if lb < free_m:
@@ -209,14 +211,12 @@ def _search(
         if arrive_m <= h:
             points.append(goal_enu_m)
         reason = ""
-    elif last == start:
+    elif not heap and last == start:
         reason = "no free cell nearer the slot: boxed in"
     elif not heap:
         reason = "slot unreachable (enclosed): heading for the reachable point nearest it"
     else:
-        reason = (
-            f"no path within {budget} cells: heading for the reachable point nearest the slot"
-        )
+        reason = f"no path within {budget} cells: heading for the reachable point nearest the slot"
     return PathResult(tuple(points), reached, reason, expansions)
 
 

@@ -40,7 +40,8 @@ def ear_clip(poly: Sequence[Point2]) -> list[tuple[int, int, int]]:
             if _cross(a, b, c) <= 1e-12:
                 continue  # reflex or flat corner: not an ear
             inside = any(
-                _cross(a, b, poly[j]) >= 0 and _cross(b, c, poly[j]) >= 0
+                _cross(a, b, poly[j]) >= 0
+                and _cross(b, c, poly[j]) >= 0
                 and _cross(c, a, poly[j]) >= 0
                 for j in idx
                 if j not in (i0, i1, i2)
@@ -92,8 +93,14 @@ def cup(depth_m: float, width_m: float, thickness_m: float) -> list[Point2]:
     wall at +x, centred on the origin."""
     w, d, t = width_m / 2.0, depth_m / 2.0, thickness_m
     return [
-        (-d, -w), (d, -w), (d, w), (-d, w),
-        (-d, w - t), (d - t, w - t), (d - t, -w + t), (-d, -w + t),
+        (-d, -w),
+        (d, -w),
+        (d, w),
+        (-d, w),
+        (-d, w - t),
+        (d - t, w - t),
+        (d - t, -w + t),
+        (-d, -w + t),
     ]
 
 

@@ -174,22 +174,35 @@ def test_beyond_its_reach_no_constraint_can_bind(closing):
     d = obstacle_reach_m(closing, 0.35, A_MAX, P)
     for angle in np.linspace(0.0, math.pi, 13):
         v = (closing * math.cos(angle), closing * math.sin(angle), 0.0)
-        row = obstacle_row((0.0, 0.0, 0.0), v, SurfacePoint((d, 0.0, 0.0), d, (0, 0, 0)), 0.35, P, DT)
+        row = obstacle_row(
+            (0.0, 0.0, 0.0), v, SurfacePoint((d, 0.0, 0.0), d, (0, 0, 0)), 0.35, P, DT
+        )
         assert row is not None and row[3] > A_MAX
     assert pair_reach_m(closing, 0.67, A_MAX, P) > 0.67
 
 
 def test_filter_leaves_a_safe_command_alone():
-    out = safe_accel((1.0, 0.0, 0.0), (0.0, 0.0, 2.0), (0.5, 0.0, 0.0), _plane(10.0)((0, 0, 2)),
-                     (), 0.35, 0.67, A_MAX, P, DT)
+    out = safe_accel(
+        (1.0, 0.0, 0.0),
+        (0.0, 0.0, 2.0),
+        (0.5, 0.0, 0.0),
+        _plane(10.0)((0, 0, 2)),
+        (),
+        0.35,
+        0.67,
+        A_MAX,
+        P,
+        DT,
+    )
     assert out.accel_enu_mps2 == (1.0, 0.0, 0.0) and not out.active and not out.infeasible
 
 
 def test_no_safe_command_brakes_and_says_so():
     """Already inside D and closing fast: infeasible, braking against the motion."""
     pts = [SurfacePoint((0.3, 0.0, 2.0), 0.3, (0.0, 0.0, 0.0))]
-    out = safe_accel((A_MAX, 0.0, 0.0), (0.0, 0.0, 2.0), (4.0, 0.0, 0.0), pts, (), 0.35, 0.67,
-                     A_MAX, P, DT)
+    out = safe_accel(
+        (A_MAX, 0.0, 0.0), (0.0, 0.0, 2.0), (4.0, 0.0, 0.0), pts, (), 0.35, 0.67, A_MAX, P, DT
+    )
     assert out.infeasible and out.active
     assert out.accel_enu_mps2[0] == pytest.approx(-A_MAX)
 
@@ -200,6 +213,7 @@ def test_floor_keeps_an_agent_above_it_but_lets_it_take_off():
         out = safe_accel((0.0, 0.0, -A_MAX), *agent, (), (), 0.35, 0.67, A_MAX, P, DT)
         agent = step_agent(agent, out.accel_enu_mps2, DT, 4.0)
         assert agent.pos_enu_m[2] > P.floor_m - 0.01
-    ground = safe_accel((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (), (), 0.35, 0.67,
-                        A_MAX, P, DT)
+    ground = safe_accel(
+        (0.0, 0.0, 3.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (), (), 0.35, 0.67, A_MAX, P, DT
+    )
     assert ground.accel_enu_mps2 == (0.0, 0.0, 3.0)  # below the floor: take-off untouched

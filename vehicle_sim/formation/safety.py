@@ -66,7 +66,8 @@ class SafetyParams:
     """How far ahead along the agent's motion a concave obstacle is probed for
     more surface points [m]."""
     floor_m: float = 0.2
-    """Height above which an agent is kept [m] (off below it: take-off)."""
+    """Height above which an agent is kept [m] (the barrier acts from half this
+    height up: below, the agent is on the ground or taking off)."""
 
 
 class SurfacePoint(NamedTuple):
@@ -182,7 +183,7 @@ def safe_accel(
         r = pair_row(pos, vel, q, w, vehicle_separation_m, p, dt_s)
         if r is not None:
             rows.append(r)
-    if pos[2] > p.floor_m:
+    if pos[2] > 0.5 * p.floor_m:  # below half of it: on the ground or taking off
         rows.append(
             _row(
                 0.0,

@@ -4,11 +4,11 @@ cannot reach, and the law that flies it out along an escape path (pure).
 A CBF filter stops an agent safely in front of a wall whose far side holds its
 slot, or in the bottom of a U-shaped cup (arXiv:2104.14895: the filter's own
 undesired equilibria), and stays there while the slot moves on. Detection: a
-tick is *held* when the filter took at least HELD_MPS2 off the law's command
-while the slot is more than TRAP_ERROR_M away; `held_s` counts held time
-(leaking back at the same rate when not held); a vehicle is *trapped* when
-`held_s` reaches DETECT_S and its slot error has not shrunk by PROGRESS_M
-since the hold began. The way out (world.paths) is a coarse path on the
+tick is *held* when the filter took at least HELD_MPS2 off the law's command;
+over windows of DETECT_S, a vehicle is *trapped* when it was held at least
+HELD_SHARE of the window, its slot is more than TRAP_ERROR_M away, and that
+distance did not shrink by PROGRESS_M over the window (sliding along a wall
+while the slot moves on is no progress). The way out (world.paths) is a coarse path on the
 obstacles' signed distance to the slot, or to the reachable point nearest to it;
 `escape_accel` flies the agent along it (the filter still guards every tick).
 The vehicle leaves the trap when its slot is within EXIT_ERROR_M, or in sight
@@ -23,18 +23,21 @@ from typing import NamedTuple
 from vehicle_sim.core.rotation import Vec3
 
 HELD_MPS2 = 0.5
-"""The filter removed at least this much of the law's command [m/s^2]."""
+"""A tick is held when the filter removed at least this much of the law's
+command [m/s^2]."""
 TRAP_ERROR_M = 1.0
-"""Held with the slot farther than this [m] counts toward a trap."""
+"""Only a vehicle farther than this from its slot can be trapped [m]."""
 DETECT_S = 2.0
-"""Held this long without progress: trapped [s]."""
+"""The monitor's window [s]."""
+HELD_SHARE = 0.5
+"""Held for at least this share of a window..."""
 PROGRESS_M = 0.3
-"""Slot error shrinking by this much since the hold began is progress [m]."""
+"""...while the slot error did not shrink by this much over it: trapped [m]."""
 EXIT_ERROR_M = 0.6
 """Closer than this to the slot: out of the trap [m]."""
 REPLAN_S = 3.0
 """An escape path is planned again after this long [s] (the slot moves)."""
-ESCAPE_SPEED_MPS = 1.5
+ESCAPE_SPEED_MPS = 2.5
 """Speed along the escape path."""
 PREDICT_S = 8.0
 """The escape path leads to where the slot will be this far ahead at most [s]."""
@@ -43,9 +46,12 @@ LOOKAHEAD_M = 0.8
 
 
 class TrapState(NamedTuple):
+    window_t_s: float = 0.0
+    """Time the current detection window has run [s]."""
+    window_err_m: float = math.inf
+    """Slot error when the window began [m]."""
     held_s: float = 0.0
-    err_start_m: float = math.inf
-    """Slot error when the current hold began."""
+    """Held time within the window [s]."""
     trapped: bool = False
     path_enu_m: tuple[Vec3, ...] = ()
     """Escape waypoints (ENU) while trapped; the first is nearest the start."""
@@ -60,20 +66,23 @@ NOT_TRAPPED = TrapState()
 def update_hold(
     st: TrapState, correction_mps2: float, slot_error_m: float, dt_s: float
 ) -> TrapState:
-    """Count held time; flag the trap. Does nothing while already trapped."""
+    """One tick of the trap monitor (does nothing while trapped): windows of
+    DETECT_S; a window ends in a trap when the filter held the vehicle for at
+    least HELD_SHARE of it, its slot is farther than TRAP_ERROR_M, and the
+    error did not shrink by PROGRESS_M over the window."""
     if st.trapped:
         return st
-    held = correction_mps2 >= HELD_MPS2 and slot_error_m > TRAP_ERROR_M
-    if held:
-        start = slot_error_m if st.held_s <= 0.0 else st.err_start_m
-        held_s = st.held_s + dt_s
-    else:
-        held_s = max(0.0, st.held_s - dt_s)
-        start = st.err_start_m if held_s > 0.0 else math.inf
-    if held_s > 0.0 and slot_error_m < start - PROGRESS_M:
-        held_s, start = 0.0, math.inf  # it is getting there: not a trap
-    trapped = held_s >= DETECT_S
-    return TrapState(held_s, start, trapped, (), -math.inf, "")
+    start = slot_error_m if st.window_t_s <= 0.0 else st.window_err_m
+    held = st.held_s + (dt_s if correction_mps2 >= HELD_MPS2 else 0.0)
+    elapsed = st.window_t_s + dt_s
+    if elapsed < DETECT_S - 1e-9:
+        return TrapState(elapsed, start, held, False)
+    trapped = (
+        held >= HELD_SHARE * DETECT_S
+        and slot_error_m > TRAP_ERROR_M
+        and slot_error_m > start - PROGRESS_M
+    )
+    return TrapState(0.0, math.inf, 0.0, trapped)
 
 
 def carrot(path: tuple[Vec3, ...], pos: Vec3, lookahead_m: float) -> tuple[Vec3, tuple[Vec3, ...]]:

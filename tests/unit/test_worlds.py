@@ -1,0 +1,167 @@
+"""Generated worlds, escape paths and concave traps (pure core; in-process flights
+of a few vehicles for a few tens of seconds)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import hypothesis.strategies as st
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+
+from results.metrics import compute_metrics
+from results.writer import metric_params
+from swarm_sitl.swarm import simulate
+from swarm_sitl.sweep import write_world
+from world import shapes
+from world.generate import Distribution, generate_world
+from world.obstacles import Obstacle, ObstacleMotion
+from world.paths import PathParams, in_sight, plan_path
+from world.scenario import load_scenario
+
+SMALL = Distribution(
+    vehicles=(2, 4),
+    obstacles=(1, 2),
+    leader_speed_mps=(0.6, 0.7),
+    lead_in_s=2.0,
+    settle_s=3.0,
+    max_duration_s=22.0,
+)
+"""Worlds of the sweep's kinds, small and short enough for the unit tier."""
+
+
+def _load(world, folder: Path):
+    return load_scenario(str(write_world(world, folder)))
+
+
+@settings(
+    max_examples=5, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(st.integers(0, 10_000), st.integers(0, 50))
+def test_generated_worlds_load_start_safe_and_end_reachable(tmp_path, seed, index):
+    world = generate_world(seed, index)
+    assert generate_world(seed, index).toml_text == world.toml_text  # deterministic
+    scn = _load(world, tmp_path / f"{seed}-{index}")
+    assert 3 <= scn.n_vehicles <= 12
+    assert 1 <= len(scn.obstacles) <= 8
+    assert scn.duration_s <= 60.0
+    for ob in scn.obstacles:
+        assert math.hypot(*ob.motion.vel_enu_mps) <= 0.5 + 1e-9
+        for p in scn.initial_enu_m:
+            hit = ob.nearest_enu(0.0, *p, max_distance_m=2.0)
+            assert hit is None or hit[1] >= 2.0, f"{ob.name} too near a start"
+        t_end = scn.duration_s
+        x0 = scn.leader.at(t_end).pos_enu_m
+        for off in scn.schedule.offsets_at(t_end):
+            slot = (x0[0] + off[0], x0[1] + off[1], x0[2] + off[2])
+            hit = ob.nearest_enu(t_end, *slot, max_distance_m=1.5)
+            assert hit is None or hit[1] >= 1.5, f"a final slot is not clear of {ob.name}"
+
+
+@settings(
+    max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(st.integers(0, 10_000))
+def test_with_the_filter_no_generated_world_sees_a_collision_or_a_zone_entry(tmp_path, seed):
+    """The safety claim on worlds that start safe (world.generate): zero contacts
+    and zero prohibited-zone entries, whatever the world."""
+    scn = _load(generate_world(seed, 0, SMALL), tmp_path / str(seed))
+    traj = simulate(scn, "proposed", safety=True).as_arrays(scn)
+    m = compute_metrics(traj, metric_params(scn))
+    assert m["collisions"] == 0
+    assert m["safety_violations"] == 0, m
+
+
+CUP_WORLD = """
+name = "line4-ucup"
+duration_s = 60.0
+[leader]
+start_enu_m = [0.0, 0.0, 2.0]
+velocity_enu_mps = [0.6, 0.0, 0.0]
+[[vehicles]]
+initial_enu_m = [-1.0, 1.5, 0.0]
+[[vehicles]]
+initial_enu_m = [-1.0, 0.5, 0.0]
+[[vehicles]]
+initial_enu_m = [-1.0, -0.5, 0.0]
+[[vehicles]]
+initial_enu_m = [-1.0, -1.5, 0.0]
+[[formation]]
+start_s = 0.0
+offsets_enu_m = [[0.0, 1.5, 0.0], [0.0, 0.5, 0.0], [0.0, -0.5, 0.0], [0.0, -1.5, 0.0]]
+[topology]
+leader_weights = [0.0, 1.0, 1.0, 0.0]
+adjacency = [[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]
+[gains]
+beta = 3.0
+obstacle_zone_m = [0.25, 1.4]
+[[obstacles]]
+name = "ucup"
+mesh = "cup.stl"
+position_enu_m = [12.0, 0.0, 0.0]
+"""
+
+
+@pytest.fixture
+def cup_world(tmp_path: Path):
+    import trimesh
+
+    v, f = shapes.u_cup(4.0, 6.0, 0.3, 3.5)  # wider than the line, opening toward it
+    trimesh.Trimesh(v, f, process=False).export(tmp_path / "cup.stl")
+    path = tmp_path / "line4-ucup.toml"
+    path.write_text(CUP_WORLD)
+    return load_scenario(str(path))
+
+
+def test_a_formation_flown_into_a_u_cup_is_trapped_gets_out_and_rejoins(cup_world):
+    scn = cup_world
+    off = simulate(scn, "proposed", safety=False, duration_s=30.0).as_arrays(scn)
+    assert compute_metrics(off, metric_params(scn))["collisions"] > 0  # the paper's law: through
+    traj = simulate(scn, "proposed", safety=True).as_arrays(scn)
+    m = compute_metrics(traj, metric_params(scn))
+    assert m["collisions"] == 0 and m["safety_violations"] == 0
+    assert m["stuck_s"] > 0.0, "the trap was not detected"
+    assert not m["stuck_at_end"] and m["completed"], m
+    assert traj["trapped"][:, :].any(axis=0).sum() >= 2  # several vehicles took the way out
+
+
+def _pen() -> list[Obstacle]:
+    """A cup whose opening faces -x, bottom at x = 2, arms to x = -2."""
+    v, f = shapes.u_cup(4.0, 4.0, 0.3, 4.0)
+    return [Obstacle("cup", v, f, ObstacleMotion((0.0, 0.0, 0.0)))]
+
+
+def test_path_out_of_a_cup_leads_around_it_and_keeps_its_clearance():
+    obstacles = _pen()
+    start, goal = (1.2, 0.0, 2.0), (6.0, 0.0, 2.0)
+    assert not in_sight(obstacles, 0.0, start, goal, 0.35)
+    res = plan_path(obstacles, 0.0, start, goal, 0.35)
+    assert res.reached and res.reason == ""
+    assert res.waypoints_enu_m[0] == start and res.waypoints_enu_m[-1] == goal
+    for p in res.waypoints_enu_m[1:-1]:
+        hit = obstacles[0].nearest_enu(0.0, *p)
+        assert hit is not None and hit[1] >= 0.35
+    xs = np.array([p[0] for p in res.waypoints_enu_m])
+    assert xs.min() < -2.0 or max(p[2] for p in res.waypoints_enu_m) > 4.0  # out, then round
+
+
+def test_path_search_says_why_when_it_stops_short():
+    res = plan_path(
+        _pen(),
+        0.0,
+        (1.2, 0.0, 2.0),
+        (6.0, 0.0, 2.0),
+        0.35,
+        PathParams(max_expansions_flat=20, max_expansions=20),
+    )
+    assert not res.reached and "no path within" in res.reason
+    # the path heads for the reachable cell nearest the goal, never farther than the start
+    assert math.dist(res.waypoints_enu_m[-1], (6.0, 0.0, 2.0)) <= math.dist(
+        (1.2, 0.0, 2.0), (6.0, 0.0, 2.0)
+    )
+
+
+def test_in_sight_in_open_space():
+    assert in_sight(_pen(), 0.0, (-5.0, 5.0, 2.0), (5.0, 5.0, 2.0), 0.35)
