@@ -167,6 +167,7 @@ def onboard_tick(
             offset_enu_m,
             leader,
             accel,
+            out.avoiding,
             sensed,
             reach,
             others_pos_enu_m,
@@ -205,6 +206,7 @@ def _filtered(
     offset_enu_m: Vec3,
     leader: LeaderState | None,
     accel_law: Vec3,
+    avoiding: bool,
     sensed: Sequence[Sensed],
     reach_m: float,
     others_pos_enu_m: Sequence[Vec3],
@@ -245,7 +247,9 @@ def _filtered(
     if slot is not None and not trap.trapped:
         u = out.accel_enu_mps2
         removed = math.dist(u, command)
-        trap = update_hold(trap, removed, math.dist(slot, pos), dt)
+        # held: the filter took from the command, or the law's own obstacle
+        # repulsion balanced its pull (the paper's law has equilibria too)
+        trap = update_hold(trap, removed, math.dist(slot, pos), dt, avoiding)
         if trap.trapped and leader is not None:
             trap = _escape_plan(trap, t_s, pos, slot, leader.vel_enu_mps, obstacles, cfg)
     return out.accel_enu_mps2, trap, out.active, out.infeasible

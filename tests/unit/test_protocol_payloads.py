@@ -537,3 +537,59 @@ def test_scenario_config_round_trips_and_validates() -> None:
         ScenarioConfig(toml_text="x", method="apf", obstacle_names=("a", "a"))
     with pytest.raises(PayloadError):
         decode(encode(cfg), LeaderState)  # wrong type tag
+
+
+PROXIMITY_GOLDEN = bytes.fromhex(
+    "85a474797065a950726f78696d697479a6736368656d6101a3745f73cb400400"
+    "0000000000a9706f736974696f6e7392920193cb3ff0000000000000cb400000"
+    "0000000000cb4000000000000000920393cb3fe0000000000000cbbff0000000"
+    "000000cb4000000000000000aa76656c6f63697469657392920193cb3fe33333"
+    "33333333cb0000000000000000cb0000000000000000920393cb000000000000"
+    "0000cbbfd0000000000000cb0000000000000000"
+)
+
+
+def test_golden_proximity_with_velocities() -> None:
+    """The real-time proximity feed carries agent velocities for the safety
+    filter: a map led by type and schema, then t_s, positions, velocities."""
+    from protocol.payloads import Proximity
+
+    px = Proximity(
+        t_s=2.5,
+        positions=((1, (1.0, 2.0, 2.0)), (3, (0.5, -1.0, 2.0))),
+        velocities=((1, (0.6, 0.0, 0.0)), (3, (0.0, -0.25, 0.0))),
+    )
+    assert encode(px) == PROXIMITY_GOLDEN
+    assert decode(PROXIMITY_GOLDEN, Proximity) == px
+    raw = msgspec.msgpack.decode(PROXIMITY_GOLDEN)
+    assert list(raw) == ["type", "schema", "t_s", "positions", "velocities"]
+    assert raw["velocities"][1] == [3, [0.0, -0.25, 0.0]]
+    # without velocities (an older station): still a valid feed
+    assert decode(encode(Proximity(t_s=0.0, positions=px.positions)), Proximity).velocities == ()
+
+
+def test_proximity_velocities_must_name_the_vehicles_of_the_positions() -> None:
+    from protocol.payloads import Proximity
+
+    pos = ((1, (0.0, 0.0, 2.0)), (2, (1.0, 0.0, 2.0)))
+    for bad in (
+        ((1, (0.0, 0.0, 0.0)),),  # one missing
+        ((1, (0.0, 0.0, 0.0)), (3, (0.0, 0.0, 0.0))),  # another vehicle
+        ((1, (0.0, 0.0, float("inf"))), (2, (0.0, 0.0, 0.0))),  # not finite
+    ):
+        with pytest.raises(PayloadError):
+            Proximity(t_s=0.0, positions=pos, velocities=bad)
+
+
+def test_scenario_config_carries_the_safety_switch() -> None:
+    from protocol.payloads import ScenarioConfig
+
+    on = ScenarioConfig(toml_text="x", method="proposed")
+    assert on.safety is True  # default: the filter flies
+    off = ScenarioConfig(toml_text="x", method="proposed", safety=False)
+    assert decode(encode(off), ScenarioConfig).safety is False
+    with pytest.raises(PayloadError):
+        ScenarioConfig(toml_text="x", method="proposed", safety=1)  # type: ignore[arg-type]
+    tampered = encode(off).replace(b"\xa6safety\xc2", b"\xa6safety\x01")
+    with pytest.raises(PayloadError):
+        decode(tampered, ScenarioConfig)

@@ -30,7 +30,7 @@ P = SafetyParams()
 DT = 0.01
 A_MAX = 5.0
 
-unit = st.tuples(*[st.floats(-1, 1)] * 3).filter(lambda v: 0.1 < math.hypot(*v))
+unit = st.tuples(*[st.floats(-1, 1)] * 3).filter(lambda v: math.hypot(*v) > 0.1)
 rows = st.lists(
     st.tuples(unit, st.floats(-3.0, 3.0)).map(
         lambda r: (*(c / math.hypot(*r[0]) for c in r[0]), r[1])

@@ -4,7 +4,9 @@ cannot reach, and the law that flies it out along an escape path (pure).
 A CBF filter stops an agent safely in front of a wall whose far side holds its
 slot, or in the bottom of a U-shaped cup (arXiv:2104.14895: the filter's own
 undesired equilibria), and stays there while the slot moves on. Detection: a
-tick is *held* when the filter took at least HELD_MPS2 off the law's command;
+tick is *held* when the filter took at least HELD_MPS2 off the law's command,
+or when the law's own obstacle repulsion acted (the paper's bounded repulsion
+balances the consensus pull in front of a wide wall, with the filter idle);
 over windows of DETECT_S, a vehicle is *trapped* when it was held at least
 HELD_SHARE of the window, its slot is more than TRAP_ERROR_M away, and that
 distance did not shrink by PROGRESS_M over the window (sliding along a wall
@@ -64,7 +66,11 @@ NOT_TRAPPED = TrapState()
 
 
 def update_hold(
-    st: TrapState, correction_mps2: float, slot_error_m: float, dt_s: float
+    st: TrapState,
+    correction_mps2: float,
+    slot_error_m: float,
+    dt_s: float,
+    repelled: bool = False,
 ) -> TrapState:
     """One tick of the trap monitor (does nothing while trapped): windows of
     DETECT_S; a window ends in a trap when the filter held the vehicle for at
@@ -73,7 +79,7 @@ def update_hold(
     if st.trapped:
         return st
     start = slot_error_m if st.window_t_s <= 0.0 else st.window_err_m
-    held = st.held_s + (dt_s if correction_mps2 >= HELD_MPS2 else 0.0)
+    held = st.held_s + (dt_s if correction_mps2 >= HELD_MPS2 or repelled else 0.0)
     elapsed = st.window_t_s + dt_s
     if elapsed < DETECT_S - 1e-9:
         return TrapState(elapsed, start, held, False)
