@@ -158,7 +158,7 @@ def project(u_hat: Vec3, rows: list[Row], u_max: float) -> Vec3 | None:
     start: Vec3 = (ux, uy, uz)
     working = _violated(ux, uy, uz, rows, 0.0)
     n2 = ux * ux + uy * uy + uz * uz
-    if not working and n2 <= u_max * u_max:
+    if not working and n2 <= u_max * u_max * (1.0 + 1e-12):  # a law saturated to u_max
         return start
     if not working:  # outside the ball only: its radial projection, if that is feasible
         s = u_max / math.sqrt(n2)
