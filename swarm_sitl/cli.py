@@ -124,6 +124,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             out,
             method=args.method,
             safety=args.safety,
+            duration_s=args.duration,
             workers=args.workers,
             scheduler=args.scheduler,
             progress=not args.quiet,
@@ -673,6 +674,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="a Dask scheduler to run the worlds on (pip install 'swarm-sitl[dask]')",
     )
     sw.add_argument("--out", help="output folder (default runs/sweep-SEED-METHOD-safety)")
+    sw.add_argument(
+        "--duration", type=_duration, help="fly each world at most this long [s] (a smoke run)"
+    )
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=_cmd_sweep)
 

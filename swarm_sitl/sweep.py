@@ -38,6 +38,8 @@ class WorldTask(NamedTuple):
     world: int
     method: str
     safety: bool
+    duration_s: float | None = None
+    """Fly at most this long (None: the world's duration)."""
 
 
 def write_world(world: GeneratedWorld, folder: Path) -> Path:
@@ -61,7 +63,8 @@ def fly_world(task: WorldTask) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="swarm-sitl-world-") as tmp:
         scn = load_scenario(str(write_world(world, Path(tmp))))
     t1 = time.perf_counter()
-    rec = simulate(scn, task.method, safety=task.safety)
+    duration = scn.duration_s if task.duration_s is None else min(task.duration_s, scn.duration_s)
+    rec = simulate(scn, task.method, safety=task.safety, duration_s=duration)
     traj = rec.as_arrays(scn)
     metrics: dict[str, Any] = {
         "scenario": scn.name,
@@ -106,6 +109,7 @@ def run_sweep(
     *,
     method: str = "proposed",
     safety: bool = True,
+    duration_s: float | None = None,
     workers: int | None = None,
     scheduler: str | None = None,
     progress: bool = True,
@@ -114,7 +118,7 @@ def run_sweep(
 ) -> dict[str, Any]:
     """Fly `worlds` worlds of seed `seed`; write DIR's files; return sweep.json's content."""
     console = console or Console(stderr=True)
-    tasks = [WorldTask(seed, k, method, safety) for k in range(worlds)]
+    tasks = [WorldTask(seed, k, method, safety, duration_s) for k in range(worlds)]
     workers = workers or os.cpu_count() or 1
     if results is None:
         results = (

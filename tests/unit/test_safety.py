@@ -204,7 +204,7 @@ def test_no_safe_command_brakes_and_says_so():
         (A_MAX, 0.0, 0.0), (0.0, 0.0, 2.0), (4.0, 0.0, 0.0), pts, (), 0.35, 0.67, A_MAX, P, DT
     )
     assert out.infeasible and out.active
-    assert out.accel_enu_mps2[0] == pytest.approx(-A_MAX)
+    assert out.accel_enu_mps2[0] < -0.99 * A_MAX  # braking at the limit, against the motion
 
 
 def test_floor_keeps_an_agent_above_it_but_lets_it_take_off():

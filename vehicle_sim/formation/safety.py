@@ -29,8 +29,9 @@ zones. `d - D` is reduced by one tick of travel (|v| dt) since u is held over a
 tick. Inside D the same formula with a negative root pushes out.
 
 The QP (vehicle_sim.core.qp) minimises |u - u_law|^2. When no u meets every
-constraint within |u| <= accel_max, the agent brakes as hard as allowed
-(u = -v / dt, at most accel_max) and the tick reports `infeasible`.
+constraint within |u| <= accel_max, the agent brakes as hard as allowed: the
+command that meets every constraint relaxed by the same smallest slack
+(`least_violating`), and the tick reports `infeasible`.
 """
 
 from __future__ import annotations
@@ -199,11 +200,28 @@ def safe_accel(
         return SafetyOutput(u_law, False, False)
     u = project(u_law, rows, accel_max_mps2)
     if u is None:
-        s = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
-        k = min(1.0 / dt_s, accel_max_mps2 / s) if s > 0.0 else 0.0
-        return SafetyOutput((-k * vel[0], -k * vel[1], -k * vel[2]), True, True)
+        return SafetyOutput(least_violating(u_law, rows, accel_max_mps2), True, True)
     changed = (u[0] - u_law[0]) ** 2 + (u[1] - u_law[1]) ** 2 + (u[2] - u_law[2]) ** 2 > 1e-12
     return SafetyOutput(u, changed, False)
+
+
+def least_violating(u_law: Vec3, rows: list[Row], accel_max_mps2: float) -> Vec3:
+    """When no |u| <= accel_max meets every row: the u nearest the law's that
+    meets all of them relaxed by the same smallest slack s (bisection to 1 %
+    of accel_max): braking as hard as allowed against the tightest constraints,
+    continuous in the data (a bang-bang fallback would shake the tracker)."""
+    lo, hi = 0.0, 2.0 * accel_max_mps2 + max(0.0, -min(r[3] for r in rows))
+    best: Vec3 | None = None
+    while hi - lo > 0.01 * accel_max_mps2:
+        mid = 0.5 * (lo + hi)
+        u = project(u_law, [(a, b, c, d + mid) for a, b, c, d in rows], accel_max_mps2)
+        if u is None:
+            lo = mid
+        else:
+            hi, best = mid, u
+    if best is None:
+        best = project(u_law, [(a, b, c, d + hi) for a, b, c, d in rows], accel_max_mps2)
+    return best if best is not None else (0.0, 0.0, 0.0)
 
 
 def pair_reach_m(

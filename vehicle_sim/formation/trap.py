@@ -43,6 +43,8 @@ ESCAPE_SPEED_MPS = 2.5
 """Speed along the escape path."""
 PREDICT_S = 8.0
 """The escape path leads to where the slot will be this far ahead at most [s]."""
+ESCAPE_ACCEL_SHARE = 0.5
+"""The escape law uses at most this share of the agent's acceleration limit."""
 LOOKAHEAD_M = 0.8
 """The carrot runs this far ahead of the agent along the path [m]."""
 
@@ -122,7 +124,9 @@ def escape_accel(
     pos: Vec3, vel: Vec3, target: Vec3, target_vel: Vec3, accel_max_mps2: float
 ) -> Vec3:
     """Fly toward `target` at up to ESCAPE_SPEED_MPS (faster by the target's own
-    velocity), a velocity loop of gain 2/s, limited to accel_max."""
+    velocity), a velocity loop of gain 2/s, limited to ESCAPE_ACCEL_SHARE of
+    accel_max (the carrot jumps when a path is planned again; the tracker
+    follows gentler turns more closely, and the filter keeps the rest)."""
     dx, dy, dz = target[0] - pos[0], target[1] - pos[1], target[2] - pos[2]
     d = math.sqrt(dx * dx + dy * dy + dz * dz)
     speed = min(ESCAPE_SPEED_MPS, 1.5 * d)
@@ -130,7 +134,8 @@ def escape_accel(
     wx, wy, wz = target_vel[0] + k * dx, target_vel[1] + k * dy, target_vel[2] + k * dz
     ux, uy, uz = 2.0 * (wx - vel[0]), 2.0 * (wy - vel[1]), 2.0 * (wz - vel[2])
     n = math.sqrt(ux * ux + uy * uy + uz * uz)
-    if n > accel_max_mps2:
-        s = accel_max_mps2 / n
+    limit = ESCAPE_ACCEL_SHARE * accel_max_mps2
+    if n > limit:
+        s = limit / n
         ux, uy, uz = ux * s, uy * s, uz * s
     return (ux, uy, uz)
