@@ -227,11 +227,12 @@ def _filtered(
     command = accel_law
     if trap.trapped and slot is not None and leader is not None:
         trap = _escape_plan(trap, t_s, pos, slot, leader.vel_enu_mps, obstacles, cfg)
-        if trap.trapped:
+        if trap.trapped and not trap.path_enu_m:  # the slot in sight: straight to it
+            command = escape_accel(pos, vel, slot, leader.vel_enu_mps, g.accel_max_mps2)
+        elif trap.trapped:
             target, path = carrot(trap.path_enu_m, pos, LOOKAHEAD_M)
             trap = trap._replace(path_enu_m=path)
-            moving = leader.vel_enu_mps if target == slot else (0.0, 0.0, 0.0)
-            command = escape_accel(pos, vel, target, moving, g.accel_max_mps2)
+            command = escape_accel(pos, vel, target, (0.0, 0.0, 0.0), g.accel_max_mps2)
     surface = surface_points(sensed, t_s, pos, vel, command, reach_m, sp.probe_m)
     speed = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
     sep = g.vehicle_zone.prohibited_m + sp.vehicle_margin_m
@@ -264,17 +265,19 @@ def _escape_plan(
     obstacles: Sequence[Obstacle],
     cfg: OnboardConfig,
 ) -> TrapState:
-    """Leave the trap when the slot is near or in sight; (re)plan the path out
-    every REPLAN_S or when it is used up, to where the slot will be when the
-    vehicle could be there (at ESCAPE_SPEED_MPS, at most PREDICT_S ahead)."""
+    """Leave the trap when the slot is near; every REPLAN_S (or when the path is
+    used up) fly straight at the slot if it is in sight (an empty path), else
+    plan the path out to where the slot will be when the vehicle could be there
+    (at ESCAPE_SPEED_MPS, at most PREDICT_S ahead). Out only near the slot:
+    released earlier, the law's consensus pulls it back into the same cup."""
     if math.dist(pos, slot) < EXIT_ERROR_M:
         return NOT_TRAPPED
-    due = t_s - trap.planned_t_s >= REPLAN_S or len(trap.path_enu_m) <= 1
-    if not due:
+    used_up = len(trap.path_enu_m) == 1
+    if t_s - trap.planned_t_s < REPLAN_S and not used_up:
         return trap
     clearance = _clearance(cfg)
     if in_sight(obstacles, t_s, pos, slot, clearance + 0.2):
-        return NOT_TRAPPED
+        return trap._replace(path_enu_m=(), planned_t_s=t_s, reason="")
     ahead = min(PREDICT_S, math.dist(pos, slot) / ESCAPE_SPEED_MPS)
     goal = (
         slot[0] + slot_vel[0] * ahead,

@@ -2,8 +2,10 @@
 
 Prints the machine, vehicle-steps per second (physics steps of one vehicle,
 control and formation included, as in a scenario), the wall time of each paper
-scenario with each method, and the nearest-point query cost on 500 to 50,000
-face meshes. All figures come from one run, so ratios between them are fair.
+scenario with the paper's law, the law with the safety filter and APF, the
+filter's share of a vehicle tick (the extra wall time of the filtered run over
+its total), and the nearest-point query cost on 500 to 50,000 face meshes. All
+figures come from one run, so ratios between them are fair.
 """
 
 from __future__ import annotations
@@ -32,21 +34,33 @@ def bench_core(quick: bool = False, console: Console | None = None) -> dict[str,
         "wall s",
         "x real time",
         "vehicle-steps/s",
+        "filter share",
     ):
         table.add_column(col, justify="right")
     runs = []
     for name in ("paper-static", "paper-dynamic"):
         scn = load_scenario(name)
         duration = 10.0 if quick else scn.duration_s
-        for method in ("proposed", "apf"):
+        plain_s = 0.0
+        for method, safety, label in (
+            ("proposed", False, "proposed"),
+            ("proposed", True, "proposed + filter"),
+            ("apf", False, "apf"),
+        ):
             t0 = time.perf_counter()
-            simulate(scn, method, duration_s=duration)
+            simulate(scn, method, duration_s=duration, safety=safety)
             wall = time.perf_counter() - t0
+            share = ""
+            if method == "proposed" and not safety:
+                plain_s = wall
+            elif safety:
+                share = f"{100.0 * max(0.0, wall - plain_s) / wall:.0f} %"
             steps = scn.n_vehicles * duration * scn.vehicle.rates.physics_hz
             runs.append(
                 {
                     "scenario": name,
-                    "method": method,
+                    "method": label,
+                    "safety": safety,
                     "sim_s": duration,
                     "wall_s": wall,
                     "vehicle_steps_per_s": steps / wall,
@@ -54,12 +68,13 @@ def bench_core(quick: bool = False, console: Console | None = None) -> dict[str,
             )
             table.add_row(
                 name,
-                method,
+                label,
                 str(scn.n_vehicles),
                 f"{duration:.0f}",
                 f"{wall:.2f}",
                 f"{duration / wall:.1f}",
                 f"{steps / wall:,.0f}",
+                share,
             )
     con.print(table)
     results["scenarios"] = runs
@@ -79,7 +94,8 @@ def bench_core(quick: bool = False, console: Console | None = None) -> dict[str,
     results["nearest_query"] = rows
     con.print(
         "Targets (issue 2): each paper scenario <= 5 s wall (>= 20x real time); "
-        "nearest-point query < 20 us at 50,000 faces."
+        "nearest-point query < 20 us at 50,000 faces. Issue 16: the filtered run "
+        "<= 1.3x the paper's law's wall time."
     )
     return results
 

@@ -94,7 +94,7 @@ def test_dask_cluster_sweep_equals_the_process_pool(pool_sweep, tmp_path):
     scheduler = [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
                  "--port", str(port), "--dashboard-address", "127.0.0.1:0"]
     worker = [sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
-              "--nworkers", "1", "--no-dashboard", "--listen-address", "tcp://127.0.0.1:0"]
+              "--nworkers", "1", "--no-dashboard", "--host", "127.0.0.1"]
     with child_process(scheduler, tmp_path / "scheduler.log", env):
         _wait_for_port(port)
         with child_process(worker, tmp_path / "w1.log", env), child_process(

@@ -27,7 +27,7 @@ from vehicle_sim.core.rotation import Vec3
 HELD_MPS2 = 0.5
 """A tick is held when the filter removed at least this much of the law's
 command [m/s^2]."""
-TRAP_ERROR_M = 1.0
+TRAP_ERROR_M = 1.5
 """Only a vehicle farther than this from its slot can be trapped [m]."""
 DETECT_S = 2.0
 """The monitor's window [s]."""
@@ -39,7 +39,7 @@ EXIT_ERROR_M = 0.6
 """Closer than this to the slot: out of the trap [m]."""
 REPLAN_S = 3.0
 """An escape path is planned again after this long [s] (the slot moves)."""
-ESCAPE_SPEED_MPS = 2.5
+ESCAPE_SPEED_MPS = 3.0
 """Speed along the escape path."""
 PREDICT_S = 8.0
 """The escape path leads to where the slot will be this far ahead at most [s]."""
@@ -58,7 +58,8 @@ class TrapState(NamedTuple):
     """Held time within the window [s]."""
     trapped: bool = False
     path_enu_m: tuple[Vec3, ...] = ()
-    """Escape waypoints (ENU) while trapped; the first is nearest the start."""
+    """Escape waypoints (ENU) while trapped, the first nearest the start; empty
+    while trapped: the slot is in sight, straight at it."""
     planned_t_s: float = -math.inf
     reason: str = ""
     """Why no full path was found ("" when it was, or not trapped)."""
