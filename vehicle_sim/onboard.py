@@ -233,14 +233,19 @@ def _filtered(
             target, path = carrot(trap.path_enu_m, pos, LOOKAHEAD_M)
             trap = trap._replace(path_enu_m=path)
             command = escape_accel(pos, vel, target, (0.0, 0.0, 0.0), g.accel_max_mps2)
-    surface = surface_points(sensed, t_s, pos, vel, command, reach_m, sp.probe_m)
+    surface = surface_points(sensed, t_s, pos, vel, command, reach_m, sp.probe_m, sp.brake_mps2)
     speed = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
     sep = g.vehicle_zone.prohibited_m + sp.vehicle_margin_m
     near: list[tuple[Vec3, Vec3]] = []
+    # one reach for every neighbour: closing at most this speed plus the fastest
+    fastest = max(
+        (math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) for w in others_vel_enu_mps),
+        default=0.0,
+    )
+    pair_reach = pair_reach_m(speed + fastest, sep, g.accel_max_mps2, sp)
     for k, q in enumerate(others_pos_enu_m):
-        w = others_vel_enu_mps[k] if k < len(others_vel_enu_mps) else (0.0, 0.0, 0.0)
-        wn = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
-        if math.dist(q, pos) < pair_reach_m(speed + wn, sep, g.accel_max_mps2, sp):
+        if math.dist(q, pos) < pair_reach:
+            w = others_vel_enu_mps[k] if k < len(others_vel_enu_mps) else (0.0, 0.0, 0.0)
             near.append((q, w))
     out = safe_accel(
         command, pos, vel, surface, near, _clearance(cfg), sep, g.accel_max_mps2, sp, dt

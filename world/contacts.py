@@ -7,9 +7,9 @@ convex obstacle is bounded by its nearest point alone. A concave one (a cup, an
 arch, a fence: `Obstacle.convex` is False) can hold the agent between two faces,
 where the nearest point flips from one to the other each tick and a single
 constraint lets the agent slide into the face it does not see. So the filter
-also gets the faces nearest to probe points `probe_m` ahead of the agent along
-its motion relative to the obstacle and along the law's command (their
-components tangent to the nearest face): each such triangle's closest point to
+also gets the faces nearest to probe points ahead of the agent along its
+motion relative to the obstacle and along the law's command (their components
+tangent to the nearest face), `probe_m` beyond the agent's braking distance: each such triangle's closest point to
 the agent is an exact distance to part of the surface, hence one more valid
 constraint. A probe that went through a thin wall finds that wall's far side
 (the agent is behind that face): it is tried again nearer. Probes cost one fcl
@@ -54,16 +54,15 @@ def sense(
     out: list[Sensed] = []
     x, y, z = pos_enu_m
     for ob in obstacles:
-        centre = ob.centroid_enu_at(t_s)
         hit = None
-        if apf_reach_m is not None and math.dist(centre, pos_enu_m) - ob.centroid_radius_m < (
-            apf_reach_m
-        ):
-            hit = ob.nearest_enu(t_s, x, y, z)
-        elif surface_reach_m > 0.0:
+        if apf_reach_m is not None:
+            centre = ob.centroid_enu_at(t_s)
+            if math.dist(centre, pos_enu_m) - ob.centroid_radius_m < apf_reach_m:
+                hit = ob.nearest_enu(t_s, x, y, z)
+        if hit is None and surface_reach_m > 0.0:
             hit = ob.nearest_enu(t_s, x, y, z, max_distance_m=surface_reach_m)
         if hit is not None:
-            out.append(Sensed(ob, hit[0], hit[1], centre))
+            out.append(Sensed(ob, hit[0], hit[1], ob.centroid_enu_at(t_s)))
     return out
 
 
@@ -101,6 +100,7 @@ def surface_points(
     accel_law_enu_mps2: Vec3,
     reach_m: float,
     probe_m: float,
+    brake_mps2: float = 2.5,
 ) -> list[SurfacePoint]:
     """The filter's surface points: every nearest point within `reach_m` and, for
     concave obstacles, the probed faces' closest points within it."""
@@ -125,6 +125,7 @@ def surface_points(
         n = (nx / norm, ny / norm, nz / norm)
         vo = ob.motion.vel_enu_mps
         rel = (vel_enu_mps[0] - vo[0], vel_enu_mps[1] - vo[1], vel_enu_mps[2] - vo[2])
+        speed2 = rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2]
         (ox, oy, oz), yaw = ob.motion.pose_at(t_s)
         c, sn = math.cos(yaw), math.sin(yaw)
         dx, dy, dz = px - ox, py - oy, pz - oz
@@ -136,7 +137,8 @@ def surface_points(
             if tan is None:
                 continue
             gx, gy, gz = c * tan[0] + sn * tan[1], c * tan[1] - sn * tan[0], tan[2]
-            reach = probe_m
+            # at least as far ahead as the agent needs to stop (relative speed)
+            reach = max(probe_m, min(reach_m, speed2 / (2.0 * brake_mps2) + probe_m))
             for _ in range(PROBE_TRIES):
                 face = md.nearest_face(bx + reach * gx, by + reach * gy, bz + reach * gz)
                 (fx, fy, fz), d = md.closest_on_face(face, bx, by, bz)

@@ -276,6 +276,8 @@ class Obstacle:
     centroid_body_m: Vec3 = field(init=False)
     centroid_radius_m: float = field(init=False)
     """Radius of the sphere about the centroid that holds every vertex (APF)."""
+    max_surface_speed_mps: float = field(init=False)
+    """The fastest any point of the surface moves (translation + yaw) [m/s]."""
     concavity_m: float = field(init=False)
     """MeshDistance.concavity_depth_m: above CONVEX_TOLERANCE_M the safety
     filter probes the obstacle for more than its nearest point."""
@@ -293,13 +295,11 @@ class Obstacle:
             self, "centroid_radius_m", float(np.max(np.linalg.norm(centred, axis=1)))
         )
         object.__setattr__(self, "concavity_m", mesh_distance.concavity_depth_m())
-
-    @property
-    def max_surface_speed_mps(self) -> float:
-        """The fastest any point of the surface moves (translation + yaw)."""
         vx, vy, vz = self.motion.vel_enu_mps
-        spin = abs(self.motion.yaw_rate_radps) * self.bounding_radius_m
-        return math.sqrt(vx * vx + vy * vy + vz * vz) + spin
+        spin = abs(self.motion.yaw_rate_radps) * radius_m
+        object.__setattr__(
+            self, "max_surface_speed_mps", math.sqrt(vx * vx + vy * vy + vz * vz) + spin
+        )
 
     @property
     def convex(self) -> bool:

@@ -184,7 +184,12 @@ def safe_accel(
         r = pair_row(pos, vel, q, w, vehicle_separation_m, p, dt_s)
         if r is not None:
             rows.append(r)
-    if pos[2] > 0.5 * p.floor_m:  # below half of it: on the ground or taking off
+    # the floor binds only within its reach (below half of it: on the ground or
+    # taking off, no floor)
+    above = pos[2] - p.floor_m
+    if above > -0.5 * p.floor_m and above < _reach(
+        abs(vel[2]), 0.0, accel_max_mps2, p.brake_mps2, p.gamma_per_s
+    ):
         rows.append(
             _row(
                 0.0,
