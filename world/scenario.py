@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +22,7 @@ import msgspec
 import numpy as np
 import trimesh
 
+from protocol.frames import Home
 from vehicle_sim.core.params import AttitudeGains, PositionGains, Rates, VehicleParams
 from vehicle_sim.core.rotation import Vec3
 from vehicle_sim.core.vehicle import Disturbance
@@ -29,6 +30,8 @@ from vehicle_sim.formation.law import PROFILES, FormationGains, Zone
 from vehicle_sim.formation.topology import Topology, TopologyError
 from world.leader import FormationPhase, FormationSchedule, LeaderTrajectory
 from world.obstacles import Obstacle, ObstacleMotion, obstacle_from_trimesh
+from world.plan import PlanError, parse_plan
+from world.route import RouteError, RouteTrajectory, UnloadedRoute
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 MESH_DIR = Path(__file__).parent / "meshes"
@@ -51,11 +54,33 @@ class _Struct(msgspec.Struct, forbid_unknown_fields=True):
 
 
 class LeaderSpec(_Struct):
-    start_enu_m: Triple = (0.0, 0.0, 2.0)
-    velocity_enu_mps: Triple = (0.0, 0.0, 0.0)
-    sine_amplitude_enu_m: Triple = (0.0, 0.0, 0.0)
-    sine_omega_radps: Triple = (0.0, 0.0, 0.0)
-    sine_phase_rad: Triple = (0.0, 0.0, 0.0)
+    """Either the sine trajectory (the first five keys) or a QGroundControl
+    route (`plan`, with `speed_mps` and `accel_max_mps2`)."""
+
+    start_enu_m: Triple | None = None
+    velocity_enu_mps: Triple | None = None
+    sine_amplitude_enu_m: Triple | None = None
+    sine_omega_radps: Triple | None = None
+    sine_phase_rad: Triple | None = None
+    plan: str | None = None
+    """A QGroundControl .plan file, relative to the scenario file (world.plan)."""
+    speed_mps: float | None = None
+    """Speed along the plan's route; default the plan's mission.hoverSpeed."""
+    accel_max_mps2: float | None = None
+    """Bound of the route's accelerations (start, corners, end); default 0.5."""
+
+
+SINE_KEYS = (
+    "start_enu_m",
+    "velocity_enu_mps",
+    "sine_amplitude_enu_m",
+    "sine_omega_radps",
+    "sine_phase_rad",
+)
+ROUTE_KEYS = ("speed_mps", "accel_max_mps2")
+ROUTE_ACCEL_MAX_MPS2 = 0.5
+ROUTE_SPEED_MPS = 1.0
+"""The route's speed when neither the scenario nor the plan gives one."""
 
 
 class VehicleSpec(_Struct):
@@ -125,6 +150,12 @@ class ScenarioSpec(_Struct):
     """Tracking error counts from first assembly, or from here if that is later."""
     paper_results: dict[str, dict[str, float]] = {}
     """The paper's Table 2/3 figures for this scenario, keyed by method."""
+    home: Triple | None = None
+    """The fleet's geodetic origin (lat deg, lon deg, alt m); default the plan's
+    plannedHomePosition, else protocol.frames.Home()."""
+
+
+Leader = LeaderTrajectory | RouteTrajectory | UnloadedRoute
 
 
 @dataclass(frozen=True)
@@ -135,7 +166,7 @@ class Scenario:
     description: str
     source: Path
     duration_s: float
-    leader: LeaderTrajectory
+    leader: Leader
     initial_enu_m: tuple[Vec3, ...]
     initial_yaw_rad: tuple[float, ...]
     schedule: FormationSchedule
@@ -146,6 +177,9 @@ class Scenario:
     obstacles: tuple[Obstacle, ...]
     paper_results: dict[str, dict[str, float]]
     tracking_start_s: float = 15.0
+    home: Home = field(default_factory=Home)
+    """The geodetic origin of the fleet's ENU frame (`swarm-sitl launch` gives
+    it to every vehicle as --home)."""
 
     @property
     def n_vehicles(self) -> int:
@@ -183,8 +217,9 @@ def load_scenario(name_or_path: str) -> Scenario:
 
 
 def load_scenario_text(text: str, path: Path, with_obstacles: bool = True) -> Scenario:
-    """The same from TOML text. Without obstacles no mesh file is read: a vehicle
-    process gets the scenario text and the meshes over zenoh."""
+    """The same from TOML text. Without obstacles no mesh or plan file is read: a
+    vehicle process gets the scenario text, the meshes and the leader over zenoh
+    (its leader is then an UnloadedRoute if the scenario names a plan)."""
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -241,23 +276,7 @@ def _build(spec: ScenarioSpec, path: Path, with_obstacles: bool = True) -> Scena
         )
     except TopologyError as exc:
         raise ScenarioError(path, "topology", str(exc)) from None
-    lead = spec.leader
-    _finite(
-        path,
-        "leader",
-        *lead.start_enu_m,
-        *lead.velocity_enu_mps,
-        *lead.sine_amplitude_enu_m,
-        *lead.sine_omega_radps,
-        *lead.sine_phase_rad,
-    )
-    leader = LeaderTrajectory(
-        lead.start_enu_m,
-        lead.velocity_enu_mps,
-        lead.sine_amplitude_enu_m,
-        lead.sine_omega_radps,
-        lead.sine_phase_rad,
-    )
+    leader, home = _leader(spec, path, with_obstacles)
     formation = _formation_gains(spec.gains, path)
     vehicle = VehicleParams(
         position=_override(PositionGains(), spec.position_gains, path, "position_gains"),
@@ -295,7 +314,67 @@ def _build(spec: ScenarioSpec, path: Path, with_obstacles: bool = True) -> Scena
         obstacles,
         dict(spec.paper_results),
         spec.tracking_start_s,
+        home,
     )
+
+
+def _home(spec: ScenarioSpec, path: Path) -> Home | None:
+    if spec.home is None:
+        return None
+    _finite(path, "home", *spec.home)
+    try:
+        return Home(*spec.home)
+    except ValueError as exc:
+        raise ScenarioError(path, "home", str(exc)) from None
+
+
+def _leader(spec: ScenarioSpec, path: Path, with_files: bool) -> tuple[Leader, Home]:
+    """The leader (sine or route) and the fleet's home."""
+    lead = spec.leader
+    home = _home(spec, path)
+    if lead.plan is None:
+        for key in ROUTE_KEYS:
+            if getattr(lead, key) is not None:
+                raise ScenarioError(path, f"leader.{key}", "is a key of a route: needs leader.plan")
+        sine = {k: getattr(lead, k) for k in SINE_KEYS if getattr(lead, k) is not None}
+        for value in sine.values():
+            _finite(path, "leader", *value)
+        zero = (0.0, 0.0, 0.0)
+        base = LeaderTrajectory((0.0, 0.0, 2.0), zero, zero, zero, zero)
+        return replace(base, **sine), home or Home()
+    given = [k for k in SINE_KEYS if getattr(lead, k) is not None]
+    if given:
+        raise ScenarioError(
+            path,
+            "leader.plan",
+            f"a route and the sine keys ({', '.join(given)}) exclude each other",
+        )
+    for key in ROUTE_KEYS:
+        value = getattr(lead, key)
+        if value is not None and not (math.isfinite(value) and value > 0.0):
+            raise ScenarioError(path, f"leader.{key}", "must be a positive, finite number")
+    if not with_files:
+        return UnloadedRoute(lead.plan), home or Home()
+    plan_path = path.parent / lead.plan
+    try:
+        text = plan_path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(path, "leader.plan", f"no such file: {plan_path}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(plan_path, "", f"cannot read: {exc}") from None
+    try:
+        plan = parse_plan(text)
+        origin = home or plan.home
+        points = plan.points_enu_m(origin)
+    except PlanError as exc:
+        raise ScenarioError(plan_path, exc.field, str(exc).removeprefix(f"{exc.field}: ")) from None
+    speed = lead.speed_mps or plan.hover_speed_mps or ROUTE_SPEED_MPS
+    accel = lead.accel_max_mps2 or ROUTE_ACCEL_MAX_MPS2
+    try:
+        route = RouteTrajectory.build(points, speed, accel)
+    except RouteError as exc:
+        raise ScenarioError(plan_path, plan.points[exc.index].field, str(exc)) from None
+    return route, origin
 
 
 def _formation_gains(g: GainsSpec, path: Path) -> FormationGains:
