@@ -61,6 +61,7 @@ def launch(
     scn = load_scenario(scenario)
     plan = PortPlan(port_offset)
     plan.check(scn.n_vehicles)
+    home = (scn.home.lat_deg, scn.home.lon_deg, scn.home.alt_m)
     fleet = fleet or f"fleet{port_offset}"
     out.mkdir(parents=True, exist_ok=True)
     common = [
@@ -104,6 +105,9 @@ def launch(
                             str(i),
                             # "=" form: a negative coordinate is not an option
                             "--start=" + ",".join(repr(c) for c in pos),
+                            # the fleet's geodetic origin, so the vehicles' positions and
+                            # a .plan route drawn in QGroundControl share one frame
+                            "--home=" + ",".join(repr(c) for c in home),
                             *common,
                             *([*link_args, "--link-seed", str(link_seed + i)] if link_args else []),
                         ],
