@@ -118,7 +118,7 @@ def frames_attitude(ctx: Context) -> Result:
       "= height above home; alt - home altitude = relative_alt; GPI velocities cm/s")
 def frames_global_local(ctx: Context) -> Result:
     c, lim = ctx.client, ctx.limits
-    result, home = c.request_message(m.MAVLINK_MSG_ID_HOME_POSITION, "HOME_POSITION")
+    _result, home = c.request_message(m.MAVLINK_MSG_ID_HOME_POSITION, "HOME_POSITION")
     if home is None:
         return na("no HOME_POSITION")
     pair = _same_tick(ctx, ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT"))
