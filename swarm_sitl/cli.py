@@ -465,6 +465,23 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
 
 
+def _cmd_conform(args: argparse.Namespace) -> int:
+    from swarm_sitl.conform.link import EndpointError
+    from swarm_sitl.conform.run import conform
+
+    try:
+        return conform(
+            args.endpoint,
+            sysid=args.sysid,
+            report=args.report,
+            allow_flight=args.allow_flight,
+            wait_s=args.wait,
+            only=args.rule or (),
+        )
+    except EndpointError as exc:
+        raise InputError(str(exc)) from None
+
+
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     from world.scenario import load_scenario
 
@@ -599,6 +616,24 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--web-port", type=int, help="TCP port (default 8080)")
     rp.add_argument("--speed", type=_duration, default=1.0, help="playback speed (x real time)")
     rp.set_defaults(func=_cmd_replay)
+
+    co = sub.add_parser("conform", help="run the MAVLink conformance rules against an autopilot")
+    co.add_argument(
+        "endpoint",
+        help="udpin:HOST:PORT or udp:HOST:PORT (listen), udpout:HOST:PORT (send to), tcp:HOST:PORT",
+    )
+    co.add_argument("--sysid", type=int, help="the autopilot's system id (default: first heard)")
+    co.add_argument("--report", type=Path, metavar="FILE.md", help="also write a Markdown report")
+    co.add_argument(
+        "--allow-flight",
+        action="store_true",
+        help="also run the rules that arm, take off and fly (each ends landed and disarmed)",
+    )
+    co.add_argument(
+        "--wait", type=_duration, default=10.0, metavar="S", help="wait S s for a heartbeat"
+    )
+    co.add_argument("--rule", action="append", metavar="ID", help="run only this rule (repeatable)")
+    co.set_defaults(func=_cmd_conform)
 
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=_cmd_scenarios)

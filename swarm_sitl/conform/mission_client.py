@@ -43,8 +43,19 @@ class Item(NamedTuple):
 
 
 def item_of(msg: Any) -> Item:
-    return Item(msg.frame, msg.command, 0, msg.autocontinue, msg.param1, msg.param2,
-                msg.param3, msg.param4, int(msg.x), int(msg.y), msg.z)
+    return Item(
+        msg.frame,
+        msg.command,
+        0,
+        msg.autocontinue,
+        msg.param1,
+        msg.param2,
+        msg.param3,
+        msg.param4,
+        int(msg.x),
+        int(msg.y),
+        msg.z,
+    )
 
 
 @dataclass
@@ -87,8 +98,11 @@ def download(c: Client, mission_type: int) -> Transfer:
         for attempt in range(MAX_RETRIES + 1):
             t.tries += attempt > 0
             c.send(m.MAVLink_mission_request_int_message(*c.target, seq, mission_type))
-            it = c.recv({"MISSION_ITEM_INT"}, ACK_TIMEOUT_S,
-                        lambda x, s=seq: x.seq == s and _typed(mission_type)(x))
+            it = c.recv(
+                {"MISSION_ITEM_INT"},
+                ACK_TIMEOUT_S,
+                lambda x, s=seq: x.seq == s and _typed(mission_type)(x),
+            )
             if it is not None:
                 t.items.append(item_of(it))
                 break
@@ -100,8 +114,21 @@ def download(c: Client, mission_type: int) -> Transfer:
 
 def _item_msg(c: Client, seq: int, it: Item, mission_type: int) -> Any:
     return m.MAVLink_mission_item_int_message(
-        *c.target, seq, it.frame, it.command, 1 if seq == 0 else 0, it.autocontinue,
-        it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, mission_type)
+        *c.target,
+        seq,
+        it.frame,
+        it.command,
+        1 if seq == 0 else 0,
+        it.autocontinue,
+        it.param1,
+        it.param2,
+        it.param3,
+        it.param4,
+        it.x,
+        it.y,
+        it.z,
+        mission_type,
+    )
 
 
 def upload(c: Client, mission_type: int, items: list[Item]) -> Transfer:
@@ -121,8 +148,9 @@ def upload(c: Client, mission_type: int, items: list[Item]) -> Transfer:
             silent += 1
             t.tries += 1
             if silent > MAX_RETRIES:
-                raise CheckError(f"upload ({name}): the vehicle went silent "
-                                 f"({len(t.requests)} requests so far)")
+                raise CheckError(
+                    f"upload ({name}): the vehicle went silent ({len(t.requests)} requests so far)"
+                )
             if not asked:
                 c.send(m.MAVLink_mission_count_message(*c.target, len(items), mission_type))
             continue

@@ -52,16 +52,24 @@ def result_name(result: int) -> str:
 # ---------------------------------------------------------------- heartbeat
 
 
-@rule("heartbeat.present", "a HEARTBEAT from the autopilot (component 1)",
-      "heartbeat service; MAVSDK's first_autopilot() needs component 1")
+@rule(
+    "heartbeat.present",
+    "a HEARTBEAT from the autopilot (component 1)",
+    "heartbeat service; MAVSDK's first_autopilot() needs component 1",
+)
 def heartbeat_present(ctx: Context) -> Result:
     hb = ctx.client.heartbeat(timeout_s=5.0)
-    return ok(f"system {hb.get_srcSystem()} component {hb.get_srcComponent()}, "
-              f"type {hb.type}, autopilot {hb.autopilot}")
+    return ok(
+        f"system {hb.get_srcSystem()} component {hb.get_srcComponent()}, "
+        f"type {hb.type}, autopilot {hb.autopilot}"
+    )
 
 
-@rule("heartbeat.rate", "heartbeats at >= 0.6 Hz with no gap over 3 s (6 s sampled)",
-      "devguide: 1 Hz typical; MAVSDK drops a system after 3 s without one")
+@rule(
+    "heartbeat.rate",
+    "heartbeats at >= 0.6 Hz with no gap over 3 s (6 s sampled)",
+    "devguide: 1 Hz typical; MAVSDK drops a system after 3 s without one",
+)
 def heartbeat_rate(ctx: Context) -> Result:
     c, lim = ctx.client, ctx.limits
     c.heartbeat(timeout_s=5.0)
@@ -79,9 +87,11 @@ def heartbeat_rate(ctx: Context) -> Result:
     return ok(seen)
 
 
-@rule("heartbeat.content", "HEARTBEAT: a vehicle type, an autopilot, CUSTOM_MODE_ENABLED, "
-      "mavlink_version 3, a MAV_STATE", "common.xml HEARTBEAT; MAVSDK decodes modes only "
-      "with CUSTOM_MODE_ENABLED")
+@rule(
+    "heartbeat.content",
+    "HEARTBEAT: a vehicle type, an autopilot, CUSTOM_MODE_ENABLED, mavlink_version 3, a MAV_STATE",
+    "common.xml HEARTBEAT; MAVSDK decodes modes only with CUSTOM_MODE_ENABLED",
+)
 def heartbeat_content(ctx: Context) -> Result:
     hb = ctx.client.heartbeat()
     bad = []
@@ -95,13 +105,18 @@ def heartbeat_content(ctx: Context) -> Result:
         bad.append(f"mavlink_version {hb.mavlink_version}, not 3")
     if hb.system_status not in m.enums["MAV_STATE"] or hb.system_status >= m.MAV_STATE_ENUM_END:
         bad.append(f"system_status {hb.system_status} is not a MAV_STATE")
-    seen = (f"type {hb.type}, autopilot {hb.autopilot}, base_mode {hb.base_mode}, custom_mode "
-            f"{hb.custom_mode}, system_status {hb.system_status}")
+    seen = (
+        f"type {hb.type}, autopilot {hb.autopilot}, base_mode {hb.base_mode}, custom_mode "
+        f"{hb.custom_mode}, system_status {hb.system_status}"
+    )
     return fail("; ".join(bad) + f" ({seen})") if bad else ok(seen)
 
 
-@rule("link.mavlink2", "every frame from the target is MAVLink 2",
-      "QGroundControl and MAVSDK speak MAVLink 2; MAVLINK2 capability")
+@rule(
+    "link.mavlink2",
+    "every frame from the target is MAVLink 2",
+    "QGroundControl and MAVSDK speak MAVLink 2; MAVLINK2 capability",
+)
 def link_mavlink2(ctx: Context) -> Result:
     c = ctx.client
     v1, v2 = c.frames_v1, c.frames_v2
@@ -112,8 +127,11 @@ def link_mavlink2(ctx: Context) -> Result:
     return ok(f"{v2} MAVLink 2 frames in 2 s, none MAVLink 1")
 
 
-@rule("link.sequence", "sequence numbers step by one per component (under 1 % gaps, 3 s)",
-      "how pymavlink, MAVProxy and QGroundControl count lost messages")
+@rule(
+    "link.sequence",
+    "sequence numbers step by one per component (under 1 % gaps, 3 s)",
+    "how pymavlink, MAVProxy and QGroundControl count lost messages",
+)
 def link_sequence(ctx: Context) -> Result:
     c = ctx.client
     n0, g0 = c.seq_frames, c.seq_gaps
@@ -128,8 +146,11 @@ def link_sequence(ctx: Context) -> Result:
 # ---------------------------------------------------------------- identity
 
 
-@rule("identity.autopilot-version", "REQUEST_MESSAGE(AUTOPILOT_VERSION) answered; capabilities "
-      "MAVLINK2 and one PARAM_ENCODE bit", "QGC connect step 1; parameter protocol (encoding)")
+@rule(
+    "identity.autopilot-version",
+    "REQUEST_MESSAGE(AUTOPILOT_VERSION) answered; capabilities MAVLINK2 and one PARAM_ENCODE bit",
+    "QGC connect step 1; parameter protocol (encoding)",
+)
 def identity_autopilot_version(ctx: Context) -> Result:
     c = ctx.client
     result, av = c.request_message(m.MAVLINK_MSG_ID_AUTOPILOT_VERSION, "AUTOPILOT_VERSION")
@@ -147,17 +168,22 @@ def identity_autopilot_version(ctx: Context) -> Result:
         bad.append(f"parameter encodings claimed: {enc or 'none'} (need exactly one)")
     r520 = c.command(m.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1)
     sw = av.flight_sw_version
-    seen = (f"capabilities {caps:#x} ({cap_names(caps)}), flight_sw {sw >> 24}.{sw >> 16 & 255}."
-            f"{sw >> 8 & 255}; MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: {result_name(r520)}")
+    seen = (
+        f"capabilities {caps:#x} ({cap_names(caps)}), flight_sw {sw >> 24}.{sw >> 16 & 255}."
+        f"{sw >> 8 & 255}; MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: {result_name(r520)}"
+    )
     return fail("; ".join(bad) + f" ({seen})") if bad else ok(seen)
 
 
-@rule("identity.protocol-version", "REQUEST_MESSAGE(PROTOCOL_VERSION): MAVLink 2 frame, "
-      "min <= version <= max, max >= 200", "QGC connect step 2: without it QGC falls back to "
-      "MAVLink 1 and skips fence and rally")
+@rule(
+    "identity.protocol-version",
+    "REQUEST_MESSAGE(PROTOCOL_VERSION): MAVLink 2 frame, min <= version <= max, max >= 200",
+    "QGC connect step 2: without it QGC falls back to MAVLink 1 and skips fence and rally",
+)
 def identity_protocol_version(ctx: Context) -> Result:
     result, msg = ctx.client.request_message(
-        MSG_ID_PROTOCOL_VERSION, {"PROTOCOL_VERSION", "UNKNOWN_300"},
+        MSG_ID_PROTOCOL_VERSION,
+        {"PROTOCOL_VERSION", "UNKNOWN_300"},
         cond=lambda x: protocol_version(x) is not None,
     )
     if result != m.MAV_RESULT_ACCEPTED:
@@ -173,31 +199,46 @@ def identity_protocol_version(ctx: Context) -> Result:
     return ok(seen)
 
 
-@rule("identity.home-position", "REQUEST_MESSAGE(HOME_POSITION) -> a finite HOME_POSITION",
-      "MAVSDK health is_home_position_ok (it asks every 2 s)")
+@rule(
+    "identity.home-position",
+    "REQUEST_MESSAGE(HOME_POSITION) -> a finite HOME_POSITION",
+    "MAVSDK health is_home_position_ok (it asks every 2 s)",
+)
 def identity_home(ctx: Context) -> Result:
     result, home = ctx.client.request_message(m.MAVLINK_MSG_ID_HOME_POSITION, "HOME_POSITION")
     if home is None:
         return fail(f"no HOME_POSITION (REQUEST_MESSAGE answered {result_name(result)})")
     lat, lon, alt = home.latitude * 1e-7, home.longitude * 1e-7, home.altitude * 1e-3
-    if not (-90 <= lat <= 90 and -180 <= lon <= 180 and all(map(math.isfinite, (home.x, home.y,
-                                                                                home.z)))):
+    if not (
+        -90 <= lat <= 90
+        and -180 <= lon <= 180
+        and all(map(math.isfinite, (home.x, home.y, home.z)))
+    ):
         return fail(f"HOME_POSITION out of range: {lat}, {lon}")
-    return ok(f"{lat:.7f}, {lon:.7f}, {alt:.2f} m; local {home.x:.2f}, {home.y:.2f}, "
-              f"{home.z:.2f} (ACK {result_name(result)})")
+    return ok(
+        f"{lat:.7f}, {lon:.7f}, {alt:.2f} m; local {home.x:.2f}, {home.y:.2f}, "
+        f"{home.z:.2f} (ACK {result_name(result)})"
+    )
 
 
 # ---------------------------------------------------------------- commands
 
 
 def _ack_from(acks: list[Any]) -> str:
-    return ", ".join(f"{result_name(a.result)} to {a.target_system}/{a.target_component}"
-                     for a in acks) or "none"
+    return (
+        ", ".join(
+            f"{result_name(a.result)} to {a.target_system}/{a.target_component}" for a in acks
+        )
+        or "none"
+    )
 
 
-@rule("commands.ack", "an unknown COMMAND_LONG (confirmation 0, then 1): one ACK each, "
-      "UNSUPPORTED, addressed to the sender", "command protocol; MAVSDK drops ACKs "
-      "addressed to others and retries with confirmation 0")
+@rule(
+    "commands.ack",
+    "an unknown COMMAND_LONG (confirmation 0, then 1): one ACK each, "
+    "UNSUPPORTED, addressed to the sender",
+    "command protocol; MAVSDK drops ACKs addressed to others and retries with confirmation 0",
+)
 def commands_ack(ctx: Context) -> Result:
     c = ctx.client
     seen = []
@@ -216,8 +257,11 @@ def commands_ack(ctx: Context) -> Result:
     return ok("; ".join(seen))
 
 
-@rule("commands.command-int", "an unknown COMMAND_INT: one ACK, UNSUPPORTED, to the sender",
-      "COMMAND_INT capability; command protocol")
+@rule(
+    "commands.command-int",
+    "an unknown COMMAND_INT: one ACK, UNSUPPORTED, to the sender",
+    "COMMAND_INT capability; command protocol",
+)
 def commands_int(ctx: Context) -> Result:
     c = ctx.client
     c.drain()
@@ -229,14 +273,19 @@ def commands_int(ctx: Context) -> Result:
     if len(acks) != 1:
         return fail(f"{len(acks)} ACKs ({_ack_from(acks)})")
     a = acks[0]
-    good = (a.result == m.MAV_RESULT_UNSUPPORTED
-            and (a.target_system, a.target_component) == (CLIENT_SYSID, CLIENT_COMPID))
+    good = a.result == m.MAV_RESULT_UNSUPPORTED and (a.target_system, a.target_component) == (
+        CLIENT_SYSID,
+        CLIENT_COMPID,
+    )
     return ok(_ack_from(acks)) if good else fail(_ack_from(acks))
 
 
-@rule("commands.targeting", "commands for another system or component get no ACK; for "
-      "component 0 and for broadcast (0, 0) one", "routing: MAVSDK sends every packet "
-      "to every remote; MAV_COMP_ID_ALL is answered")
+@rule(
+    "commands.targeting",
+    "commands for another system or component get no ACK; for "
+    "component 0 and for broadcast (0, 0) one",
+    "routing: MAVSDK sends every packet to every remote; MAV_COMP_ID_ALL is answered",
+)
 def commands_targeting(ctx: Context) -> Result:
     c = ctx.client
     sysid = c.target[0]
@@ -252,8 +301,11 @@ def commands_targeting(ctx: Context) -> Result:
     return fail("; ".join(bad)) if bad else ok("; ".join(seen))
 
 
-@rule("commands.request-message", "REQUEST_MESSAGE of a message nobody sends: one ACK, "
-      "not ACCEPTED", "request-message service: an ACCEPTED promises the message")
+@rule(
+    "commands.request-message",
+    "REQUEST_MESSAGE of a message nobody sends: one ACK, not ACCEPTED",
+    "request-message service: an ACCEPTED promises the message",
+)
 def commands_request_unknown(ctx: Context) -> Result:
     c = ctx.client
     c.drain()
@@ -272,9 +324,12 @@ def _attitude_ms(ctx: Context, n: int = 6) -> list[int]:
     return [a.time_boot_ms for a in c.collect("ATTITUDE", 4.0, limit=n)]
 
 
-@rule("commands.message-interval", "SET_MESSAGE_INTERVAL(ATTITUDE) 200 ms -> ATTITUDE 200 ms "
-      "apart; -1 stops it; 0 restores the default", "devguide message intervals (replaces "
-      "REQUEST_DATA_STREAM)")
+@rule(
+    "commands.message-interval",
+    "SET_MESSAGE_INTERVAL(ATTITUDE) 200 ms -> ATTITUDE 200 ms "
+    "apart; -1 stops it; 0 restores the default",
+    "devguide message intervals (replaces REQUEST_DATA_STREAM)",
+)
 def commands_message_interval(ctx: Context) -> Result:
     c, att = ctx.client, m.MAVLINK_MSG_ID_ATTITUDE
     if not _attitude_ms(ctx, 2):

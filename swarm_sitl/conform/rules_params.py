@@ -76,9 +76,13 @@ def param_list(ctx: Context) -> ParamList:
     return pl
 
 
-@rule("params.list", "PARAM_REQUEST_LIST: one param_count, indices 0..count-1 each once, "
-      "ids unique, <= 16 printable characters, 4-byte types", "parameter protocol; "
-      "QGC ParameterManager (list retried, missing indices re-read)", timeout_s=90.0)
+@rule(
+    "params.list",
+    "PARAM_REQUEST_LIST: one param_count, indices 0..count-1 each once, "
+    "ids unique, <= 16 printable characters, 4-byte types",
+    "parameter protocol; QGC ParameterManager (list retried, missing indices re-read)",
+    timeout_s=90.0,
+)
 def params_list(ctx: Context) -> Result:
     pl = download(ctx.client)
     ctx.facts["params"] = pl
@@ -93,8 +97,9 @@ def params_list(ctx: Context) -> Result:
     names: dict[str, int] = {}
     for i, pv in sorted(pl.by_index.items()):
         try:
-            name = param_id_str(pv.param_id.encode() if isinstance(pv.param_id, str)
-                                else pv.param_id)
+            name = param_id_str(
+                pv.param_id.encode() if isinstance(pv.param_id, str) else pv.param_id
+            )
         except ValueError as exc:
             bad.append(f"index {i}: {exc}")
             continue
@@ -105,8 +110,10 @@ def params_list(ctx: Context) -> Result:
             bad.append(f"{name}: type {pv.param_type} is not a 4-byte type")
     if pl.duplicates:
         bad.append(f"{pl.duplicates} indices sent twice in one list")
-    seen = (f"{len(pl.by_index)} of {pl.count} parameters, {pl.list_requests} list "
-            f"request(s), {pl.reread} re-read by index")
+    seen = (
+        f"{len(pl.by_index)} of {pl.count} parameters, {pl.list_requests} list "
+        f"request(s), {pl.reread} re-read by index"
+    )
     return fail("; ".join(bad[:5]) + f" ({seen})") if bad else ok(seen)
 
 
@@ -114,12 +121,17 @@ def _read(c: Client, name: bytes, index: int, comp: int = 1) -> Any:
     c.drain()
     c.send(m.MAVLink_param_request_read_message(c.target[0], comp, name, index))
     want = name.decode() if index < 0 else None
-    return c.recv({"PARAM_VALUE"}, 3.0,
-                  lambda p: p.param_id == want if want else p.param_index == index)
+    return c.recv(
+        {"PARAM_VALUE"}, 3.0, lambda p: p.param_id == want if want else p.param_index == index
+    )
 
 
-@rule("params.read", "PARAM_REQUEST_READ by name and by index (first, middle, last; "
-      "component 0 once) agree with the list", "parameter protocol; MAVSDK get_param by name")
+@rule(
+    "params.read",
+    "PARAM_REQUEST_READ by name and by index (first, middle, last; "
+    "component 0 once) agree with the list",
+    "parameter protocol; MAVSDK get_param by name",
+)
 def params_read(ctx: Context) -> Result:
     pl = param_list(ctx)
     if not pl.by_index:
@@ -135,41 +147,52 @@ def params_read(ctx: Context) -> Result:
             if pv is None:
                 bad.append(f"{ref.param_id} {how}: no PARAM_VALUE")
             elif (pv.param_id, pv.param_index, pv.param_type) != (
-                ref.param_id, ref.param_index, ref.param_type
+                ref.param_id,
+                ref.param_index,
+                ref.param_type,
             ) or param_value_bytes(pv) != param_value_bytes(ref):
-                bad.append(f"{ref.param_id} {how}: {pv.param_id} index {pv.param_index} "
-                           f"type {pv.param_type} value {pv.param_value} differs")
+                bad.append(
+                    f"{ref.param_id} {how}: {pv.param_id} index {pv.param_index} "
+                    f"type {pv.param_type} value {pv.param_value} differs"
+                )
     names = ", ".join(pl.by_index[i].param_id for i in picks)
     return fail("; ".join(bad)) if bad else ok(f"{names}: by name and by index the same")
 
 
-@rule("params.set-echo", "PARAM_SET of a REAL32 parameter to the value it holds -> "
-      "PARAM_VALUE with the same id, type and value", "parameter protocol: every PARAM_SET "
-      "is answered; MAVSDK's set succeeds only on that echo")
+@rule(
+    "params.set-echo",
+    "PARAM_SET of a REAL32 parameter to the value it holds -> "
+    "PARAM_VALUE with the same id, type and value",
+    "parameter protocol: every PARAM_SET is answered; MAVSDK's set succeeds only on that echo",
+)
 def params_set_echo(ctx: Context) -> Result:
     pl = param_list(ctx)
-    real = [pv for _, pv in sorted(pl.by_index.items())
-            if pv.param_type == m.MAV_PARAM_TYPE_REAL32]
+    real = [pv for _, pv in sorted(pl.by_index.items()) if pv.param_type == m.MAV_PARAM_TYPE_REAL32]
     if not real:
         return na("no REAL32 parameter in the list")
     c = ctx.client
     ref = _read(c, real[0].param_id.encode(), -1) or real[0]
     c.drain()
     raw = param_value_bytes(ref)
-    msg = m.MAVLink_param_set_message(c.target[0], 1, ref.param_id.encode(),
-                                      ref.param_value, m.MAV_PARAM_TYPE_REAL32)
+    msg = m.MAVLink_param_set_message(
+        c.target[0], 1, ref.param_id.encode(), ref.param_value, m.MAV_PARAM_TYPE_REAL32
+    )
     c.send(msg)
     echo = c.recv({"PARAM_VALUE"}, 3.0, lambda p: p.param_id == ref.param_id)
     if echo is None:
         return fail(f"no PARAM_VALUE after PARAM_SET {ref.param_id}")
     if echo.param_type != ref.param_type or param_value_bytes(echo) != raw:
-        return fail(f"{ref.param_id}: set {ref.param_value}, echo {echo.param_value} type "
-                    f"{echo.param_type}")
+        return fail(
+            f"{ref.param_id}: set {ref.param_value}, echo {echo.param_value} type {echo.param_type}"
+        )
     return ok(f"{ref.param_id} = {echo.param_value} echoed")
 
 
-@rule("params.set-unknown", "PARAM_SET of an id not in the list -> no PARAM_VALUE of it",
-      "parameter protocol: the set of parameters does not change after sync")
+@rule(
+    "params.set-unknown",
+    "PARAM_SET of an id not in the list -> no PARAM_VALUE of it",
+    "parameter protocol: the set of parameters does not change after sync",
+)
 def params_set_unknown(ctx: Context) -> Result:
     pl = param_list(ctx)
     name = "NO_SUCH_PARAM_X"
@@ -177,7 +200,6 @@ def params_set_unknown(ctx: Context) -> Result:
         raise CheckError(f"the list has {name}")
     c = ctx.client
     c.drain()
-    c.send(m.MAVLink_param_set_message(c.target[0], 1, name.encode(), 1.0,
-                                       m.MAV_PARAM_TYPE_REAL32))
+    c.send(m.MAVLink_param_set_message(c.target[0], 1, name.encode(), 1.0, m.MAV_PARAM_TYPE_REAL32))
     got = c.collect("PARAM_VALUE", 1.5, cond=lambda p: p.param_id == name)
     return fail(f"{len(got)} PARAM_VALUE of {name}") if got else ok("no PARAM_VALUE in 1.5 s")

@@ -45,17 +45,43 @@ def test_plan(mission_type: int, home: Home) -> list[mc.Item]:
             mc.Item(REL, m.MAV_CMD_NAV_TAKEOFF, 0, 1, 0.0, 0.0, 0.0, NAN, x0, y0, 5.0),
             mc.Item(REL, m.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 1.0, 0.0, NAN, x1, y1, 5.0),
             mc.Item(REL, m.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 1.0, 0.0, NAN, x2, y2, 5.0),
-            mc.Item(m.MAV_FRAME_MISSION, m.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 1, 0.0, 0.0, 0.0,
-                    0.0, 0, 0, 0.0),
+            mc.Item(
+                m.MAV_FRAME_MISSION,
+                m.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+                0,
+                1,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0,
+                0,
+                0.0,
+            ),
         ]
     if mission_type == 1:
         x, y = _at(home, 0.0, 0.0)
-        return [mc.Item(m.MAV_FRAME_GLOBAL, CMD_FENCE_CIRCLE_INCLUSION, 0, 1, 500.0, 0.0, 0.0,
-                        0.0, x, y, 0.0)]
+        return [
+            mc.Item(
+                m.MAV_FRAME_GLOBAL,
+                CMD_FENCE_CIRCLE_INCLUSION,
+                0,
+                1,
+                500.0,
+                0.0,
+                0.0,
+                0.0,
+                x,
+                y,
+                0.0,
+            )
+        ]
     xa, ya = _at(home, 20.0, 0.0)
     xb, yb = _at(home, -20.0, 0.0)
-    return [mc.Item(REL, CMD_RALLY_POINT, 0, 1, 0.0, 0.0, 0.0, 0.0, xa, ya, 10.0),
-            mc.Item(REL, CMD_RALLY_POINT, 0, 1, 0.0, 0.0, 0.0, 0.0, xb, yb, 10.0)]
+    return [
+        mc.Item(REL, CMD_RALLY_POINT, 0, 1, 0.0, 0.0, 0.0, 0.0, xa, ya, 10.0),
+        mc.Item(REL, CMD_RALLY_POINT, 0, 1, 0.0, 0.0, 0.0, 0.0, xb, yb, 10.0),
+    ]
 
 
 def _capable(ctx: Context, mission_type: int) -> bool | None:
@@ -79,9 +105,13 @@ def _download_rule(ctx: Context, mission_type: int) -> Result:
 
 
 for _t, _name in mc.TYPE_NAMES.items():
-    rule(f"{_name}.download", f"the {_name} plan downloads: REQUEST_LIST -> COUNT, REQUEST_INT -> "
-         "ITEM_INT of each, our ACK", "mission protocol; QGC connect (PlanManager)",
-         timeout_s=40.0)(lambda ctx, t=_t: _download_rule(ctx, t))
+    rule(
+        f"{_name}.download",
+        f"the {_name} plan downloads: REQUEST_LIST -> COUNT, REQUEST_INT -> "
+        "ITEM_INT of each, our ACK",
+        "mission protocol; QGC connect (PlanManager)",
+        timeout_s=40.0,
+    )(lambda ctx, t=_t: _download_rule(ctx, t))
 
 
 def _differs(sent: list[mc.Item], got: list[mc.Item]) -> str:
@@ -115,23 +145,30 @@ def _upload_rule(ctx: Context, mission_type: int) -> Result:
         count = len(mc.download(c, mission_type).items)
         if cleared != m.MAV_MISSION_ACCEPTED or count:
             return fail(f"MISSION_CLEAR_ALL answered {cleared}, {count} items left")
-        seen = (f"{len(plan)} items up (requests {', '.join(up.requests)}) and back the same; "
-                "cleared")
+        seen = (
+            f"{len(plan)} items up (requests {', '.join(up.requests)}) and back the same; cleared"
+        )
     finally:
         restore = mc.restore(c, mission_type, original)
     return fail(seen + restore) if restore else ok(seen + f"; its {len(original)} items restored")
 
 
 for _t, _name in mc.TYPE_NAMES.items():
-    rule(f"{_name}.upload", f"a {_name} plan uploads (each item requested, ACK ACCEPTED), "
-         "downloads the same, clears; the vehicle's own plan restored", "mission protocol "
-         "(upload, MISSION_CLEAR_ALL); the plan types are stored apart", timeout_s=60.0)(
-             lambda ctx, t=_t: _upload_rule(ctx, t))
+    rule(
+        f"{_name}.upload",
+        f"a {_name} plan uploads (each item requested, ACK ACCEPTED), "
+        "downloads the same, clears; the vehicle's own plan restored",
+        "mission protocol (upload, MISSION_CLEAR_ALL); the plan types are stored apart",
+        timeout_s=60.0,
+    )(lambda ctx, t=_t: _upload_rule(ctx, t))
 
 
-@rule("mission.request-deprecated", "MISSION_REQUEST (deprecated) is answered with "
-      "MISSION_ITEM_INT or MISSION_ITEM", "mission protocol: old clients still send it",
-      timeout_s=40.0)
+@rule(
+    "mission.request-deprecated",
+    "MISSION_REQUEST (deprecated) is answered with MISSION_ITEM_INT or MISSION_ITEM",
+    "mission protocol: old clients still send it",
+    timeout_s=40.0,
+)
 def mission_request_deprecated(ctx: Context) -> Result:
     c = ctx.client
     original = mc.download(c, 0).items
@@ -156,8 +193,11 @@ def mission_request_deprecated(ctx: Context) -> Result:
     return ok(seen)
 
 
-@rule("mission.current", "MISSION_CURRENT is streamed", "QGroundControl's current item; "
-      "mission protocol (streamed and on change)")
+@rule(
+    "mission.current",
+    "MISSION_CURRENT is streamed",
+    "QGroundControl's current item; mission protocol (streamed and on change)",
+)
 def mission_current(ctx: Context) -> Result:
     msg = ctx.client.recv({"MISSION_CURRENT"}, 5.0)
     if msg is None:

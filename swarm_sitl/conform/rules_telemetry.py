@@ -13,9 +13,13 @@ from swarm_sitl.conform.registry import Context, Result, fail, na, ok, rule
 STREAMS = ("SYS_STATUS", "ATTITUDE", "GLOBAL_POSITION_INT", "EXTENDED_SYS_STATE")
 
 
-@rule("telemetry.streams", "SYS_STATUS, ATTITUDE, GLOBAL_POSITION_INT, EXTENDED_SYS_STATE "
-      "within 5 s of a ground station's heartbeat", "MAVSDK's telemetry sources (battery, "
-      "attitude, position, in_air); QGroundControl's instruments")
+@rule(
+    "telemetry.streams",
+    "SYS_STATUS, ATTITUDE, GLOBAL_POSITION_INT, EXTENDED_SYS_STATE "
+    "within 5 s of a ground station's heartbeat",
+    "MAVSDK's telemetry sources (battery, "
+    "attitude, position, in_air); QGroundControl's instruments",
+)
 def telemetry_streams(ctx: Context) -> Result:
     c = ctx.client
     c.drain()
@@ -27,9 +31,12 @@ def telemetry_streams(ctx: Context) -> Result:
     return ok("all four heard")
 
 
-@rule("telemetry.sys-status", "SYS_STATUS values in their ranges; health bits only for "
-      "present sensors; PREARM_CHECK reported", "common.xml SYS_STATUS; MAVSDK health "
-      "(is_armable reads PREARM_CHECK)")
+@rule(
+    "telemetry.sys-status",
+    "SYS_STATUS values in their ranges; health bits only for "
+    "present sensors; PREARM_CHECK reported",
+    "common.xml SYS_STATUS; MAVSDK health (is_armable reads PREARM_CHECK)",
+)
 def telemetry_sys_status(ctx: Context) -> Result:
     st = ctx.client.wait("SYS_STATUS", 5.0)
     bad = []
@@ -42,9 +49,11 @@ def telemetry_sys_status(ctx: Context) -> Result:
     if stray:
         bad.append(f"health bits {stray:#x} without present bits")
     prearm = m.MAV_SYS_STATUS_PREARM_CHECK
-    seen = (f"{st.voltage_battery} mV, {st.current_battery} cA, {st.battery_remaining} %, "
-            f"present {present:#x}, health {health:#x}, prearm check "
-            f"{'reported' if present & prearm else 'not reported'}")
+    seen = (
+        f"{st.voltage_battery} mV, {st.current_battery} cA, {st.battery_remaining} %, "
+        f"present {present:#x}, health {health:#x}, prearm check "
+        f"{'reported' if present & prearm else 'not reported'}"
+    )
     if not present & prearm:
         bad.append("no PREARM_CHECK present bit")
     return fail("; ".join(bad) + f" ({seen})") if bad else ok(seen)
@@ -76,9 +85,12 @@ def _same_tick(ctx: Context, kinds: tuple[str, ...], tries: int = 40) -> dict[st
     return None
 
 
-@rule("frames.attitude", "ATTITUDE in range; ATTITUDE_QUATERNION a unit quaternion with the "
-      "same angles; GLOBAL_POSITION_INT.hdg = ATTITUDE.yaw", "common.xml: FRD body, NED world "
-      "frames; hdg in cdeg 0..35999 (UINT16_MAX unknown)")
+@rule(
+    "frames.attitude",
+    "ATTITUDE in range; ATTITUDE_QUATERNION a unit quaternion with the "
+    "same angles; GLOBAL_POSITION_INT.hdg = ATTITUDE.yaw",
+    "common.xml: FRD body, NED world frames; hdg in cdeg 0..35999 (UINT16_MAX unknown)",
+)
 def frames_attitude(ctx: Context) -> Result:
     lim, c = ctx.limits, ctx.client
     att = c.wait("ATTITUDE", 5.0)
@@ -93,10 +105,10 @@ def frames_attitude(ctx: Context) -> Result:
         norm = math.sqrt(q.q1**2 + q.q2**2 + q.q3**2 + q.q4**2)
         if abs(norm - 1.0) > 1e-3:
             bad.append(f"|q| = {norm:.4f}")
-        diff = max(abs(_wrap(u - v)) for u, v in zip(_euler(q), (a.roll, a.pitch, a.yaw),
-                                                       strict=True))
-        (bad if diff > lim.attitude_rad else seen).append(
-            f"quaternion vs ATTITUDE: {diff:.4f} rad")
+        diff = max(
+            abs(_wrap(u - v)) for u, v in zip(_euler(q), (a.roll, a.pitch, a.yaw), strict=True)
+        )
+        (bad if diff > lim.attitude_rad else seen).append(f"quaternion vs ATTITUDE: {diff:.4f} rad")
     pair = _same_tick(ctx, ("ATTITUDE", "GLOBAL_POSITION_INT"))
     if pair is None:
         seen.append("no GLOBAL_POSITION_INT of the same time (heading not checked)")
@@ -113,9 +125,13 @@ def frames_attitude(ctx: Context) -> Result:
     return fail("; ".join(bad + seen)) if bad else ok("; ".join(seen))
 
 
-@rule("frames.global-local", "GLOBAL_POSITION_INT, LOCAL_POSITION_NED and HOME_POSITION agree "
-      "(offset from home, heights, velocities)", "NED: x north, y east, z down; relative_alt "
-      "= height above home; alt - home altitude = relative_alt; GPI velocities cm/s")
+@rule(
+    "frames.global-local",
+    "GLOBAL_POSITION_INT, LOCAL_POSITION_NED and HOME_POSITION agree "
+    "(offset from home, heights, velocities)",
+    "NED: x north, y east, z down; relative_alt "
+    "= height above home; alt - home altitude = relative_alt; GPI velocities cm/s",
+)
 def frames_global_local(ctx: Context) -> Result:
     c, lim = ctx.client, ctx.limits
     _result, home = c.request_message(m.MAVLINK_MSG_ID_HOME_POSITION, "HOME_POSITION")
@@ -143,8 +159,11 @@ def frames_global_local(ctx: Context) -> Result:
     return ok(f"differences (m, m/s): {seen}")
 
 
-@rule("telemetry.landed-state", "EXTENDED_SYS_STATE.landed_state is defined; disarmed means "
-      "ON_GROUND", "MAVSDK in_air reads only EXTENDED_SYS_STATE (UNDEFINED keeps the last value)")
+@rule(
+    "telemetry.landed-state",
+    "EXTENDED_SYS_STATE.landed_state is defined; disarmed means ON_GROUND",
+    "MAVSDK in_air reads only EXTENDED_SYS_STATE (UNDEFINED keeps the last value)",
+)
 def telemetry_landed(ctx: Context) -> Result:
     c = ctx.client
     ess = c.wait("EXTENDED_SYS_STATE", 5.0)
