@@ -63,6 +63,8 @@ class Client:
         self.sysid = sysid
         self.deadline: float | None = None
         self.backlog: deque[Any] = deque(maxlen=500)
+        self.inbox: deque[Any] = deque()
+        """Received and not yet looked at (a datagram carries several messages)."""
         self.latest: dict[str, Any] = {}
         self._last_beat_s = -math.inf
         self.frames_v1 = 0
@@ -181,15 +183,19 @@ class Client:
                 self.backlog.remove(msg)
                 return msg
         end = time.monotonic() + timeout_s
-        while (left := end - time.monotonic()) > 0:
-            for msg in self.pump(min(left, 0.2)):
+        while True:
+            while self.inbox:
+                msg = self.inbox.popleft()
                 if not any_component and msg.get_srcComponent() != AUTOPILOT_COMPID:
                     continue
                 if msg.get_type() in kinds and cond(msg):
                     return msg
                 if msg.get_type() in KEPT:
                     self.backlog.append(msg)
-        return None
+            left = end - time.monotonic()
+            if left <= 0:
+                return None
+            self.inbox.extend(self.pump(min(left, 0.2)))
 
     def wait(
         self,
@@ -220,6 +226,7 @@ class Client:
     def drain(self) -> None:
         """Forget what was received so far (kept events too)."""
         self.backlog.clear()
+        self.inbox.clear()
         while self.pump(0.0):
             pass
 

@@ -112,6 +112,15 @@ def run_rule(rule: Rule, ctx: Context) -> Outcome:
 
 
 RULES: list[Rule] = []
+MODULE_ORDER = (
+    "rules_identity",
+    "rules_telemetry",
+    "rules_params",
+    "rules_plans",
+    "rules_services",
+    "rules_flight",
+)
+"""The run order of the rule modules (within one, the order of definition)."""
 
 
 def rule(
@@ -146,7 +155,9 @@ def all_rules() -> list[Rule]:
         rules_telemetry,
     )
 
-    return [r for r in RULES if not r.moves] + [r for r in RULES if r.moves]
+    order = [f"swarm_sitl.conform.{name}" for name in MODULE_ORDER]
+    ranked = sorted(RULES, key=lambda r: (r.moves, order.index(r.check.__module__)))
+    return ranked
 
 
 def check_rule(rule_id: str, ctx: Context) -> Result:
