@@ -148,7 +148,7 @@ class RouteTrajectory:
             if k == 0:
                 cruise -= 0.5 * blends[0]  # the start blend covers v T/2 of the first leg
             if cruise < -1e-9:
-                need = (cruise + lengths[k] / speed_mps) * speed_mps
+                need = lengths[k] - cruise * speed_mps
                 raise RouteError(
                     where[k + 1],
                     f"the leg to this point is {lengths[k]:.2f} m, too short to turn at "
