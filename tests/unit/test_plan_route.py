@@ -11,6 +11,7 @@ and the field.
 from __future__ import annotations
 
 import copy
+import itertools
 import json
 import math
 from pathlib import Path
@@ -189,7 +190,7 @@ def test_route_is_smooth_bounded_and_follows_the_polyline(
 
 def _dist_to_polyline(q: np.ndarray, poly: np.ndarray) -> float:
     best = math.inf
-    for a, b in zip(poly[:-1], poly[1:], strict=True):
+    for a, b in itertools.pairwise(poly):
         ab = b - a
         s = float(np.clip(np.dot(q - a, ab) / np.dot(ab, ab), 0.0, 1.0))
         best = min(best, float(np.linalg.norm(q - (a + s * ab))))
