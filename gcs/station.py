@@ -3,8 +3,8 @@
 It runs the zenoh router inside the process (no daemon to install) and
 publishes what the vehicles need: the scenario (formation schedule, topology,
 gains), the obstacles (mesh data and motion law), and the clock and virtual
-leader. Over MAVLink it arms the vehicles, starts formation flight (PX4
-"Mission" mode), lands them at the end, keeps one .tlog per vehicle, and
+leader. Over MAVLink it arms the vehicles, starts formation flight (its own
+mode "Formation", presented as a PX4 external mode), lands them at the end, keeps one .tlog per vehicle, and
 rebuilds the trajectory from the telemetry it received, so metrics.json,
 trajectory.npz, plots and report.md come from MAVLink, not from the vehicles'
 memory.
@@ -34,13 +34,12 @@ from gcs.commands import PendingCommand
 from gcs.mav_hub import MavHub
 from gcs.recorder import TelemetryRecorder
 from protocol import keys, payloads
-from protocol.mavlink import mavlink2
+from protocol.mavlink import FORMATION_MODE, mavlink2
 from protocol.ports import PortPlan
 from protocol.session import Mailbox, open_session, router_config
 from world.scenario import Scenario
 
 m = mavlink2
-MISSION_MODE = (4, 4)  # PX4 AUTO.MISSION: formation flight
 LANDING_TIMEOUT_S = 30.0
 START_RETRY_S = 60.0  # arming and formation start: retries of TEMPORARILY_REJECTED
 TICK_TIMEOUT_S = 30.0
@@ -589,11 +588,11 @@ class GroundStation:
         # CPU burst that must not count against the mission's clock
         if before_commands is not None:
             before_commands()
-        main, sub = MISSION_MODE
+        main, sub = FORMATION_MODE
         self.command_all(
             m.MAV_CMD_DO_SET_MODE,
             (float(m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)),
-            "formation start (Mission mode)",
+            "formation start (Formation mode)",
             retry_s=START_RETRY_S,
             rearm=True,
         )

@@ -20,7 +20,14 @@ Flight modes: HEARTBEAT.autopilot = MAV_AUTOPILOT_PX4 and the PX4 custom-mode
 layout `custom_mode = main << 16 | sub << 24` (both MAVSDK and pymavlink/MAVProxy
 decode it for PX4; see shared/notes/mavlink-clients.md). `mode_name` gives the
 names QGroundControl shows ("Hold", "Position", ...), `mavsdk_flight_mode` the
-names of MAVSDK's FlightMode enum.
+names of MAVSDK's FlightMode enum. Formation flight is presented as PX4 presents a
+companion-provided ("external") mode: AUTO with sub mode EXTERNAL1 (11), named
+"Formation" in AVAILABLE_MODES (`FORMATION_MODE`); MAVSDK's FlightMode has no member
+for external modes (UNKNOWN). Mission (AUTO.MISSION) is the uploaded mission.
+`STANDARD_MODES` maps our modes to MAV_STANDARD_MODE (as PX4 maps a multicopter's).
+
+Messages newer than pymavlink 2.4.50's common (PROTOCOL_VERSION, AVAILABLE_MODES,
+CURRENT_MODE, the opaque mission ids...) are protocol.mavlink_ext's, registered on import.
 
 Parameters: bytewise encoding (PX4, QGC, MAVSDK; not ArduPilot's C cast): an
 integer's little-endian bytes are carried in the 4 bytes of the float
@@ -47,6 +54,10 @@ os.environ.setdefault("MAVLINK20", "1")
 
 # imported after MAVLINK20 is set, so mavutil (if imported later) agrees on MAVLink 2
 from pymavlink.dialects.v20 import common as mavlink2
+
+from protocol import mavlink_ext
+
+mavlink_ext.register()  # newer messages and fields decode with every parser of the project
 
 # ---------------------------------------------------------------- datagrams
 
@@ -206,6 +217,8 @@ class PX4AutoSubMode(enum.IntEnum):
     MISSION = 4
     RTL = 5
     LAND = 6
+    EXTERNAL1 = 11
+    """PX4's first external (companion-provided) mode: our formation flight."""
 
 
 class PX4Mode(enum.Enum):
@@ -218,6 +231,7 @@ class PX4Mode(enum.Enum):
     TAKEOFF = (PX4MainMode.AUTO, PX4AutoSubMode.TAKEOFF)
     HOLD = (PX4MainMode.AUTO, PX4AutoSubMode.LOITER)
     MISSION = (PX4MainMode.AUTO, PX4AutoSubMode.MISSION)
+    FORMATION = (PX4MainMode.AUTO, PX4AutoSubMode.EXTERNAL1)
     RTL = (PX4MainMode.AUTO, PX4AutoSubMode.RTL)
     LAND = (PX4MainMode.AUTO, PX4AutoSubMode.LAND)
     OFFBOARD = (PX4MainMode.OFFBOARD, 0)
@@ -261,6 +275,7 @@ _QGC_NAMES: Final[dict[tuple[int, int], str]] = {
     (PX4MainMode.AUTO, PX4AutoSubMode.TAKEOFF): "Takeoff",
     (PX4MainMode.AUTO, PX4AutoSubMode.LOITER): "Hold",
     (PX4MainMode.AUTO, PX4AutoSubMode.MISSION): "Mission",
+    (PX4MainMode.AUTO, PX4AutoSubMode.EXTERNAL1): "Formation",
     (PX4MainMode.AUTO, PX4AutoSubMode.RTL): "Return",
     (PX4MainMode.AUTO, PX4AutoSubMode.LAND): "Land",
     (PX4MainMode.ACRO, 0): "Acro",
@@ -284,6 +299,21 @@ _MAVSDK_NAMES: Final[dict[tuple[int, int], str]] = {
     (PX4MainMode.OFFBOARD, 0): "OFFBOARD",
     (PX4MainMode.STABILIZED, 0): "STABILIZED",
 }
+
+
+FORMATION_MODE: Final = (int(PX4MainMode.AUTO), int(PX4AutoSubMode.EXTERNAL1))
+"""(main, sub) of formation flight: DO_SET_MODE p2, p3 (the ground station's start)."""
+MISSION_MODE: Final = (int(PX4MainMode.AUTO), int(PX4AutoSubMode.MISSION))
+
+STANDARD_MODES: Final[dict[PX4Mode, int]] = {
+    PX4Mode.POSCTL: mavlink2.MAV_STANDARD_MODE_POSITION_HOLD,
+    PX4Mode.TAKEOFF: mavlink2.MAV_STANDARD_MODE_TAKEOFF,
+    PX4Mode.LAND: mavlink2.MAV_STANDARD_MODE_LAND,
+    PX4Mode.RTL: mavlink2.MAV_STANDARD_MODE_SAFE_RECOVERY,
+    PX4Mode.MISSION: mavlink2.MAV_STANDARD_MODE_MISSION,
+}
+"""MAV_STANDARD_MODE of the presented modes that are standard ones (PX4, multicopter);
+the others (Hold, Offboard, Formation) are NON_STANDARD and named in AVAILABLE_MODES."""
 
 
 def _byte(what: str, x: int) -> int:
@@ -567,6 +597,7 @@ def param_set_message(
 __all__ = [
     "AUTOPILOT_COMPID",
     "AUTOPILOT_TYPE",
+    "FORMATION_MODE",
     "GCS_COMPID",
     "GCS_SYSID",
     "GLOBAL_AMSL_FRAMES",
@@ -575,9 +606,11 @@ __all__ = [
     "MAVPROXY_SYSID",
     "MAVSDK_SYSID",
     "MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME",
+    "MISSION_MODE",
     "PARAM_ID_MAX",
     "PARAM_TYPES",
     "RESERVED_SYSIDS",
+    "STANDARD_MODES",
     "VEHICLE_SYSID_MAX",
     "VEHICLE_SYSID_MIN",
     "VEHICLE_TYPE",

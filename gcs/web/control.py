@@ -7,7 +7,8 @@ the panel shows them as they come in.
 
 - Arm all: COMPONENT_ARM_DISARM(1) to every vehicle.
 - Take off: NAV_TAKEOFF with NaN altitude, i.e. MIS_TAKEOFF_ALT (2.5 m) above home.
-- Start formation: DO_SET_MODE to PX4 Mission (AUTO.MISSION), which is formation flight.
+- Start formation: DO_SET_MODE to Formation (protocol.mavlink.FORMATION_MODE, PX4 AUTO
+  with the external sub mode EXTERNAL1).
 - Switch formation: the next phase of the scenario's formation schedule starts
   now. The ground station republishes the scenario with that phase's start time
   moved to the current mission time (in real time 0.25 s ahead, so every vehicle
@@ -26,7 +27,7 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 from gcs.commands import PendingCommand
-from protocol.mavlink import mavlink2
+from protocol.mavlink import FORMATION_MODE, mavlink2
 from world.scenario import ScenarioError, load_scenario_text
 
 if TYPE_CHECKING:
@@ -79,7 +80,8 @@ def _mavlink(kind: str) -> tuple[int, tuple[float, ...]]:
     if kind == "takeoff":
         return m.MAV_CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, NAN, NAN, NAN, NAN)
     if kind == "start_formation":
-        return m.MAV_CMD_DO_SET_MODE, (float(m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), 4.0, 4.0)
+        main, sub = FORMATION_MODE
+        return m.MAV_CMD_DO_SET_MODE, (float(m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub))
     if kind in ("land_all", "land_one"):
         return m.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, NAN)
     raise ValueError(f"not a MAVLink command: {kind}")

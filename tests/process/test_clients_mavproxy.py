@@ -32,7 +32,7 @@ import pytest
 from mavproxy_client import MavProxy, mavproxy
 from sitl import CLI, Listener, child_process
 
-from protocol.mavlink import mavlink2, px4_custom_mode
+from protocol.mavlink import FORMATION_MODE, mavlink2, px4_custom_mode
 from protocol.ports import PortPlan, free_port_offset
 from world.fleets import fleet_scenario_text
 
@@ -162,11 +162,12 @@ def test_mavproxy_downloads_the_parameters_of_one_vehicle_of_a_launch_beside_our
             # the ground station arms the fleet and starts formation flight (Mission)
             listener.wait(
                 "HEARTBEAT",
-                lambda h: h.base_mode & ARMED and h.custom_mode == px4_custom_mode(4, 4),
+                lambda h: h.base_mode & ARMED and h.custom_mode == px4_custom_mode(*FORMATION_MODE),
                 STARTUP_S,
             )
             with mavproxy(plan.mavproxy_master(2), state_dir) as mp:
-                mp.expect(r"Mode MISSION", 0, STARTUP_S)
+                # Formation is a PX4 external mode (AUTO, sub 11): pymavlink names it UNKNOWN
+                mp.expect(r"Mode UNKNOWN", 0, STARTUP_S)
                 _check_param_download(mp, listener, 2, 0)
                 at = mp.send("status EXTENDED_SYS_STATE")
                 mp.expect(rf"landed_state : {m.MAV_LANDED_STATE_IN_AIR}\b", at, 10.0)

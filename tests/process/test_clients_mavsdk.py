@@ -239,8 +239,9 @@ async def _watch_vehicle_2(plan: PortPlan) -> None:
     async with Mavsdk(_config()) as sdk:
         system = await _discover(sdk, plan, 2)
         tel, param = TelemetryAsync(system), ParamAsync(system)
-        # our ground station arms the fleet and starts formation flight (PX4 Mission)
-        await _until(tel.flight_mode, lambda f: f == FlightMode.MISSION, STARTUP_S, "Mission")
+        # our ground station arms the fleet and starts formation flight (Formation, a PX4
+        # external mode: MAVSDK's FlightMode has no member for those, UNKNOWN)
+        await _until(tel.flight_mode, lambda f: f == FlightMode.UNKNOWN, STARTUP_S, "Formation")
         assert await _until(tel.in_air, bool, STEP_S, "in air")
         assert await tel.armed()
         assert await _until(tel.health_all_ok, bool, 30.0, "health_all_ok")
@@ -265,7 +266,7 @@ async def _watch_vehicle_2(plan: PortPlan) -> None:
         rtl = await param.get_param_float("RTL_RETURN_ALT")
         await param.set_param_float("RTL_RETURN_ALT", rtl + 1.0)
         assert await param.get_param_float("RTL_RETURN_ALT") == pytest.approx(rtl + 1.0)
-        assert await tel.flight_mode() == FlightMode.MISSION  # still the ground station's
+        assert await tel.flight_mode() == FlightMode.UNKNOWN  # still the ground station's
 
 
 @pytest.mark.slow

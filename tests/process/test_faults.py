@@ -22,7 +22,7 @@ from protocol.mavlink import px4_custom_mode
 from protocol.ports import PortPlan, free_port_offset
 from world.scenario import load_scenario
 
-HOLD, LAND, MISSION = px4_custom_mode(4, 3), px4_custom_mode(4, 6), px4_custom_mode(4, 4)
+HOLD, LAND, MISSION = px4_custom_mode(4, 3), px4_custom_mode(4, 6), px4_custom_mode(4, 11)
 
 
 class Lines:

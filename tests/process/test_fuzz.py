@@ -135,7 +135,7 @@ def test_a_flying_vehicle_shrugs_off_100k_bad_datagrams_and_zenoh_garbage(tmp_pa
         deadline = time.monotonic() + 180
         while time.monotonic() < deadline:
             hb = listener.recv_match(type="HEARTBEAT", blocking=True, timeout=1.0)
-            if hb is not None and hb.custom_mode == (4 << 16 | 4 << 24) and hb.base_mode & 128:
+            if hb is not None and hb.custom_mode == (4 << 16 | 11 << 24) and hb.base_mode & 128:
                 break
         else:
             raise AssertionError("vehicle 1 never entered formation flight")

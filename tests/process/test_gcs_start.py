@@ -15,13 +15,13 @@ import pytest
 from pymavlink.dialects.v20 import common as m
 from sitl import CLI, child_process, short_paper_dynamic
 
-from gcs.station import MISSION_MODE, GroundStation, StationError
-from protocol.mavlink import param_set_message
+from gcs.station import GroundStation, StationError
+from protocol.mavlink import FORMATION_MODE, param_set_message
 from protocol.ports import PortPlan, free_port_offset
 from world.scenario import load_scenario
 
 ARM = m.MAV_CMD_COMPONENT_ARM_DISARM
-FORMATION = (float(m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), *map(float, MISSION_MODE))
+FORMATION = (float(m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), *map(float, FORMATION_MODE))
 
 
 def _until(gs: GroundStation, cond: Callable[[], bool], what: str, timeout_s: float) -> None:

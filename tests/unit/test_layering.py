@@ -40,6 +40,7 @@ PURE = (
     "protocol/keys.py",
     "protocol/payloads.py",
     "protocol/mavlink.py",
+    "protocol/mavlink_ext.py",
     "protocol/frames.py",
     "protocol/impair.py",
 )

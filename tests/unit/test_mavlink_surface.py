@@ -136,11 +136,13 @@ def test_capabilities_claim_exactly_what_is_implemented():
         m.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
         m.MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
         m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED,
+        m.MAV_PROTOCOL_CAPABILITY_MISSION_INT,  # issue 17: the mission protocol
+        m.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT,  # MISSION_ITEM taken, MISSION_REQUEST answered
+        m.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE,
+        m.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY,
     }
     assert sum(claimed) == telemetry.CAPABILITIES
     not_ours = (
-        m.MAV_PROTOCOL_CAPABILITY_MISSION_INT,
-        m.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT,
         m.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
         m.MAV_PROTOCOL_CAPABILITY_FTP,
         m.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET,
@@ -251,7 +253,9 @@ def _ap(**kw):
         ({"armed": True, "mode": Mode.TAKEOFF}, {"armed": True}, (False, False), False, "Takeoff complete: Hold", "INFO"),
         ({"armed": True, "mode": Mode.RTL}, {"armed": True, "mode": Mode.LAND}, (False, False), False, "Home reached: Land", "INFO"),
         ({"armed": True}, {"armed": True, "mode": Mode.RTL}, (False, False), True, "Mode: Return", "INFO"),
-        ({"armed": True}, {"armed": True, "mode": Mode.FORMATION}, (False, False), True, "Mode: Mission", "INFO"),
+        ({"armed": True}, {"armed": True, "mode": Mode.FORMATION}, (False, False), True, "Mode: Formation", "INFO"),
+        ({"armed": True}, {"armed": True, "mode": Mode.MISSION}, (False, False), True, "Mode: Mission", "INFO"),
+        ({"armed": True, "mode": Mode.MISSION}, {"armed": True, "mode": Mode.RTL}, (False, False), False, "Mission complete: Return", "INFO"),
     ],
 )  # fmt: skip
 def test_state_changes_make_these_events(before, after, landed, by_command, text, severity):

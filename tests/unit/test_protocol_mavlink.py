@@ -105,7 +105,9 @@ def test_px4_mode_numbers() -> None:
     ]  # fmt: skip
     assert [(e.name, e.value) for e in PX4AutoSubMode] == [
         ("READY", 1), ("TAKEOFF", 2), ("LOITER", 3), ("MISSION", 4), ("RTL", 5), ("LAND", 6),
+        ("EXTERNAL1", 11),
     ]  # fmt: skip
+    assert PX4Mode.FORMATION.custom_mode == 4 << 16 | 11 << 24 == 0x0B040000
     assert PX4Mode.HOLD.custom_mode == 4 << 16 | 3 << 24 == 0x03040000 == 50593792
     assert PX4Mode.OFFBOARD.custom_mode == 6 << 16
     assert px4_custom_mode(4, 6) == 0x06040000
@@ -138,6 +140,7 @@ def test_mode_names_are_the_ones_qgc_and_mavsdk_use() -> None:
         PX4Mode.TAKEOFF: ("Takeoff", "TAKEOFF"),
         PX4Mode.HOLD: ("Hold", "HOLD"),
         PX4Mode.MISSION: ("Mission", "MISSION"),
+        PX4Mode.FORMATION: ("Formation", "UNKNOWN"),  # a PX4 external mode: no MAVSDK member
         PX4Mode.RTL: ("Return", "RETURN_TO_LAUNCH"),
         PX4Mode.LAND: ("Land", "LAND"),
         PX4Mode.OFFBOARD: ("Offboard", "OFFBOARD"),
@@ -165,6 +168,7 @@ def test_pymavlink_decodes_our_modes_as_mavproxy_shows_them() -> None:
         PX4Mode.TAKEOFF: "TAKEOFF",
         PX4Mode.HOLD: "LOITER",
         PX4Mode.MISSION: "MISSION",
+        PX4Mode.FORMATION: "UNKNOWN",  # pymavlink has no name for PX4's external modes
         PX4Mode.RTL: "RTL",
         PX4Mode.LAND: "LAND",
         PX4Mode.OFFBOARD: "OFFBOARD",

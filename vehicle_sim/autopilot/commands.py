@@ -18,10 +18,14 @@ COMMAND_INT x, y are degE7 in the global frames and z is a float):
 | NAV_LAND (21) | land where the vehicle is (lat/lon ignored) |
 | NAV_RETURN_TO_LAUNCH (20) | Return (climb to RTL_RETURN_ALT, fly home, land) |
 | DO_SET_MODE (176) | p1 base mode with CUSTOM_MODE_ENABLED, p2 PX4 main mode, p3 sub mode |
-| MISSION_START (300) | formation flight (presented as PX4 Mission) |
+| MISSION_START (300) | Mission mode: the uploaded mission (p1: first item, when a valid index) |
+| DO_SET_MISSION_CURRENT (224) | p1 current item (-1: keep), p2 1 resets jump counters (and a completed mission) |
+| DO_CHANGE_SPEED (178) | p1 0/1 horizontal speed, p2 m/s (-1 keep, -2 MPC_XY_CRUISE again) |
+| DO_SET_STANDARD_MODE (262) | p1 MAV_STANDARD_MODE (FAILED for one we do not fly, devguide) |
+| REQUEST_PROTOCOL_VERSION (519) | PROTOCOL_VERSION once |
 | DO_REPOSITION (192) | Hold at x/y/z (lat, lon, alt; NaN or INT32_MAX: keep), p4 yaw deg (NaN: keep) |
 | SET_MESSAGE_INTERVAL (511) | p1 message id, p2 interval us (-1 off, 0 default) |
-| REQUEST_MESSAGE (512) | p1 message id: sent once |
+| REQUEST_MESSAGE (512) | p1 message id: sent once (AVAILABLE_MODES: p2 0 all, or an index) |
 | REQUEST_AUTOPILOT_CAPABILITIES (520) | AUTOPILOT_VERSION once |
 | GET_HOME_POSITION (410) | HOME_POSITION once |
 
@@ -36,8 +40,9 @@ Result codes (devguide meanings; where PX4 has a rule we follow it):
   CUSTOM_MODE_ENABLED), arming or disarming in the air without force, and
   OFFBOARD without a fresh setpoint stream (PX4 denies it too).
 - TEMPORARILY_REJECTED: valid but not now; waiting or another step first fixes
-  it: takeoff, land, return, mission while disarmed; return or reposition on
-  the ground; mission before the formation data arrived.
+  it: takeoff, land, return, formation while disarmed; return or reposition on
+  the ground; formation before the formation data arrived; mission (or
+  DO_SET_MISSION_CURRENT) without an uploaded mission.
 - UNSUPPORTED: a command we do not implement, and REQUEST_MESSAGE /
   SET_MESSAGE_INTERVAL for a message this vehicle cannot send.
 - COMMAND_UNSUPPORTED_MAV_FRAME (9): COMMAND_INT takeoff (with an altitude) or
@@ -65,6 +70,7 @@ from protocol.mavlink import (
     mavlink2,
     px4_mode_from_do_set_mode,
 )
+from vehicle_sim.autopilot import mission as mission_mod
 from vehicle_sim.autopilot import modes as ap_mod
 from vehicle_sim.autopilot.events import MODE_NAMES, Event, rejection
 from vehicle_sim.autopilot.modes import (
@@ -163,6 +169,8 @@ class Outcome(NamedTuple):
     """(message name, interval_us as sent: -1 off, 0 default, > 0 period)."""
     send_once: str | None = None
     """A message name to send once, after the ACK."""
+    modes_index: int = 0
+    """AVAILABLE_MODES asked: 0 every mode, else that index (REQUEST_MESSAGE p2)."""
 
 
 def _same(v: VehicleView, result: int, *events: Event) -> Outcome:
@@ -229,6 +237,8 @@ def _mode(v: VehicleView, mode: Mode) -> Outcome:
         why = "not armed"
     elif mode == Mode.FORMATION:
         why = "no formation data yet"
+    elif mode == Mode.MISSION:
+        why = "no mission uploaded"
     else:
         why = "on the ground"
     return _from(v, ap, r, name, why)
@@ -289,7 +299,63 @@ def _request(c: CommandIn, v: VehicleView) -> Outcome:
     name = _message_name(c, v)
     if isinstance(name, int):
         return _same(v, name)
-    return Outcome(v.ap, m.MAV_RESULT_ACCEPTED, send_once=name)
+    index = 0
+    if name == "AVAILABLE_MODES":
+        p2 = 0.0 if math.isnan(c.params[1]) else c.params[1]
+        if not (_is_int(p2) and 0 <= p2 <= len(services_modes())):
+            return _same(v, m.MAV_RESULT_DENIED)
+        index = int(p2)
+    return Outcome(v.ap, m.MAV_RESULT_ACCEPTED, send_once=name, modes_index=index)
+
+
+def services_modes() -> tuple[Mode, ...]:
+    from vehicle_sim.autopilot.services import MODES  # services imports this module's peers
+
+    return MODES
+
+
+def _mission_start(c: CommandIn, v: VehicleView) -> Outcome:
+    first = c.params[0]
+    ap = v.ap
+    if v.ap.plan and _is_int(first) and 0 <= first < len(v.ap.plan) and first != ap.mission.seq:
+        ap = ap._replace(mission=mission_mod.set_current(ap.plan, ap.mission, int(first), False))
+    return _mode(v._replace(ap=ap), Mode.MISSION)
+
+
+def _set_mission_current(c: CommandIn, v: VehicleView) -> Outcome:
+    seq, reset = c.params[0], c.params[1]
+    if not v.ap.plan:
+        return _same(v, m.MAV_RESULT_TEMPORARILY_REJECTED, rejection("Set current", "no mission"))
+    if not (_is_int(seq) and -1 <= seq < len(v.ap.plan)):
+        return _same(
+            v, m.MAV_RESULT_DENIED, rejection("Set current", f"item {seq:g} not in mission")
+        )
+    run = mission_mod.set_current(v.ap.plan, v.ap.mission, int(seq), reset == 1.0)
+    return Outcome(v.ap._replace(mission=run), m.MAV_RESULT_ACCEPTED)
+
+
+def _change_speed(c: CommandIn, v: VehicleView) -> Outcome:
+    kind, speed = c.params[0], c.params[1]
+    if kind not in (0.0, 1.0):
+        return _same(v, m.MAV_RESULT_DENIED, rejection("Speed change", "only ground speed"))
+    if speed == -1.0:
+        return _same(v, m.MAV_RESULT_ACCEPTED)
+    if speed == -2.0:
+        return Outcome(ap_mod.set_speed(v.ap, None), m.MAV_RESULT_ACCEPTED)
+    if not (math.isfinite(speed) and 0.1 <= speed <= v.ap_params.speed_max_mps):
+        why = f"speed not in 0.1..{v.ap_params.speed_max_mps:g} m/s"
+        return _same(v, m.MAV_RESULT_DENIED, rejection("Speed change", why))
+    return Outcome(ap_mod.set_speed(v.ap, speed), m.MAV_RESULT_ACCEPTED)
+
+
+def _standard_mode(c: CommandIn, v: VehicleView) -> Outcome:
+    from vehicle_sim.autopilot.services import MODES_BY_STANDARD
+
+    std = c.params[0]
+    mode = MODES_BY_STANDARD.get(int(std)) if _is_int(std) else None
+    if mode is None:
+        return _same(v, m.MAV_RESULT_FAILED, rejection("Mode change", f"standard mode {std:g}"))
+    return _mode(v, mode)
 
 
 def _send(v: VehicleView, name: str) -> Outcome:
@@ -308,7 +374,15 @@ def execute(c: CommandIn, v: VehicleView) -> Outcome:
     if cmd == m.MAV_CMD_NAV_RETURN_TO_LAUNCH:
         return _mode(v, Mode.RTL)
     if cmd == m.MAV_CMD_MISSION_START:
-        return _mode(v, Mode.FORMATION)
+        return _mission_start(c, v)
+    if cmd == m.MAV_CMD_DO_SET_MISSION_CURRENT:
+        return _set_mission_current(c, v)
+    if cmd == m.MAV_CMD_DO_CHANGE_SPEED:
+        return _change_speed(c, v)
+    if cmd == m.MAV_CMD_DO_SET_STANDARD_MODE:
+        return _standard_mode(c, v)
+    if cmd == m.MAV_CMD_REQUEST_PROTOCOL_VERSION:
+        return _send(v, "PROTOCOL_VERSION")
     if cmd == m.MAV_CMD_DO_SET_MODE:
         return _do_set_mode(c, v)
     if cmd == m.MAV_CMD_DO_REPOSITION:

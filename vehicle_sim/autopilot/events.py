@@ -48,7 +48,8 @@ MODE_NAMES: dict[Mode, str] = {
     Mode.LAND: "Land",
     Mode.RTL: "Return",
     Mode.OFFBOARD: "Offboard",
-    Mode.FORMATION: "Mission",
+    Mode.MISSION: "Mission",
+    Mode.FORMATION: "Formation",
 }
 """The QGroundControl name of the PX4 mode each of our modes is presented as."""
 
@@ -105,6 +106,10 @@ def _mode_event(before: AutopilotState, after: AutopilotState, by_command: bool)
             return Event(Severity.INFO, "Takeoff complete: Hold")
         if before.mode == Mode.RTL and mode == Mode.LAND:
             return Event(Severity.INFO, "Home reached: Land")
+        if before.mode == Mode.MISSION and mode in (Mode.RTL, Mode.LAND):
+            return Event(Severity.INFO, f"Mission complete: {MODE_NAMES[mode]}")
+        if before.mode == Mode.MISSION and mode == Mode.HOLD:
+            return Event(Severity.WARNING, "Mission cleared: Hold")
     return Event(Severity.INFO, f"Mode: {MODE_NAMES[mode]}")
 
 

@@ -1,5 +1,5 @@
-"""The vehicle's flight-mode logic: arming, takeoff, hold, land, return, offboard
-and formation, as a pure state machine (time injected, no MAVLink bytes).
+"""The vehicle's flight-mode logic: arming, takeoff, hold, land, return, offboard,
+mission and formation, as a pure state machine (time injected, no MAVLink bytes).
 
 The vehicle process maps MAVLink commands onto these functions and their
 `Result`s onto MAV_RESULT codes; the in-process runner can drive the same
@@ -9,9 +9,10 @@ Every mode produces the tracker's `Reference`. Transitions move a "carrot"
 (`ref_enu_m`) toward the mode's target at a bounded speed, so a mode switch
 never hands the tracker a step.
 
-Formation flight is presented as PX4's AUTO.MISSION ("Mission"): it starts with
-DO_SET_MODE Mission or MISSION_START and stops with any other mode; the
-formation law is the vehicle's mission.
+Formation flight is its own mode, presented as PX4 presents a companion-provided
+("external") mode (protocol.mavlink.FORMATION_MODE): it starts with DO_SET_MODE
+Formation and stops with any other mode. Mission (PX4 AUTO.MISSION) flies the
+uploaded mission (vehicle_sim.autopilot.mission); MISSION_START starts it.
 
 Modes:
 - HOLD (PX4 Hold) and POSITION: hold a point; `reposition` moves that point
@@ -22,16 +23,21 @@ Modes:
 - RTL: climb to RTL_RETURN_ALT above home, fly home at MPC_XY_CRUISE, LAND.
 - OFFBOARD: follow the client's setpoints (position, velocity, or both with
   the velocity as feed-forward); HOLD after COM_OF_LOSS_T without one.
+- MISSION: the uploaded mission's items move the carrot (vehicle_sim.autopilot.mission);
+  Hold pauses it, Mission again resumes at the current item.
 - FORMATION: the formation law drives the reference (vehicle_sim.onboard).
+Speeds: MPC_XY_CRUISE, or the speed of the last DO_CHANGE_SPEED (command or
+mission item) until disarmed. Return flies to the nearest of home and the rally
+points (PX4 RTL_TYPE 0) and lands there.
 Armed on the ground without taking off, the vehicle disarms after
-COM_DISARM_PRFLT. Disarmed, it stays in Hold, Position or Offboard (a client
-may pick them before arming, as with PX4; Offboard still needs its setpoint
-stream); every other mode needs arming.
+COM_DISARM_PRFLT. Disarmed, it stays in Hold, Position, Offboard or Mission (a
+client may pick them before arming, as with PX4; Offboard still needs its setpoint
+stream, Mission takes off when armed); every other mode needs arming.
 
 Results (the process maps them onto MAV_RESULT, see vehicle_sim.autopilot.commands):
 TEMPORARILY_REJECTED when waiting or another step first can fix it (takeoff,
-land, return or mission while disarmed; return or reposition on the ground;
-mission without formation data); DENIED when the request itself is wrong (a
+land, return or formation while disarmed; return or reposition on the ground;
+formation without formation data; mission without an uploaded mission); DENIED when the request itself is wrong (a
 takeoff height outside 0.3..100 m, arming or disarming in the air without
 force, OFFBOARD without a fresh setpoint, as PX4 denies it).
 """
@@ -43,6 +49,8 @@ from dataclasses import dataclass
 from enum import StrEnum
 from typing import NamedTuple
 
+from vehicle_sim.autopilot import mission as mission_mod
+from vehicle_sim.autopilot.mission import MissionRun, Waypoint
 from vehicle_sim.core.control import Reference
 from vehicle_sim.core.dynamics import RigidBodyState
 from vehicle_sim.core.rotation import Vec3, euler_zyx_from_quat
@@ -59,6 +67,7 @@ class Mode(StrEnum):
     LAND = "land"
     RTL = "rtl"
     OFFBOARD = "offboard"
+    MISSION = "mission"
     FORMATION = "formation"
 
 
@@ -95,6 +104,15 @@ class AutopilotParams:
     """FORM_NBR_TO: a neighbour whose state is older than this (mission time)
     leaves the consensus term; with no neighbour and no leader link left, the
     vehicle follows the leader state itself (vehicle_sim.autopilot.failsafe)."""
+    acceptance_radius_m: float = 2.0
+    """NAV_ACC_RAD: a mission waypoint without its own radius is reached this near."""
+    alt_acceptance_m: float = 0.8
+    """NAV_MC_ALT_RAD: and this near in altitude."""
+    speed_max_mps: float = 12.0
+    """MPC_XY_VEL_MAX: the highest speed DO_CHANGE_SPEED may ask."""
+    mission_end_action: int = 0
+    """MIS_END_ACT (ours; PX4 always holds): at the end of a mission 0 Hold there
+    (in Mission mode), 1 Return, 2 Land."""
 
 
 class OffboardSetpoint(NamedTuple):
@@ -117,6 +135,13 @@ class AutopilotState(NamedTuple):
     rtl_phase: int = 0
     setpoint: OffboardSetpoint | None = None
     landed_since_s: float | None = None
+    plan: tuple[Waypoint, ...] = ()
+    """The uploaded mission, in ENU (vehicle_sim.autopilot.mission.flight_plan)."""
+    mission: MissionRun = MissionRun()
+    rally_enu_m: tuple[Vec3, ...] = ()
+    """Rally points: Return goes to the nearest of these and home."""
+    speed_mps: float | None = None
+    """DO_CHANGE_SPEED's cruise speed (None: MPC_XY_CRUISE)."""
 
 
 def initial_autopilot(body: RigidBodyState) -> AutopilotState:
@@ -131,7 +156,7 @@ def _at(st: AutopilotState, body: RigidBodyState) -> AutopilotState:
     return st._replace(ref_enu_m=p, target_enu_m=p)
 
 
-DISARMED_MODES = frozenset({Mode.HOLD, Mode.POSITION, Mode.OFFBOARD})
+DISARMED_MODES = frozenset({Mode.HOLD, Mode.POSITION, Mode.OFFBOARD, Mode.MISSION})
 """Modes a disarmed vehicle may sit in (PX4 lets a client pick Position or
 Offboard before arming); any other mode becomes Hold on disarming."""
 
@@ -161,7 +186,9 @@ def arm(
         return st, Result.ACCEPTED
     if not body.landed and not force:
         return st, Result.DENIED  # no disarm in the air without force (kill)
-    return st._replace(armed=False, mode=_disarmed_mode(st.mode)), Result.ACCEPTED
+    return st._replace(
+        armed=False, mode=_disarmed_mode(st.mode), speed_mps=None
+    ), Result.ACCEPTED
 
 
 def takeoff(
@@ -212,10 +239,14 @@ def set_mode(
     if mode == Mode.RTL:
         if not st.armed or body.landed:
             return st, Result.TEMPORARILY_REJECTED
-        x, y, _ = body.pos_enu_m
-        climb = (x, y, max(body.pos_enu_m[2], st.home_enu_m[2] + p.rtl_alt_m))
+        return _return(st, body, p), Result.ACCEPTED
+    if mode == Mode.MISSION:
+        if not st.plan:
+            return st, Result.TEMPORARILY_REJECTED
+        here = body.pos_enu_m
+        run = st.mission._replace(holding_until_s=None)
         return st._replace(
-            mode=Mode.RTL, rtl_phase=0, target_enu_m=climb, ref_enu_m=body.pos_enu_m
+            mode=Mode.MISSION, ref_enu_m=here, target_enu_m=here, mission=run
         ), Result.ACCEPTED
     if mode == Mode.OFFBOARD:
         if _setpoint_lost(st, t_s, p):
@@ -228,6 +259,38 @@ def set_mode(
     if mode == Mode.TAKEOFF:
         return takeoff(st, body, p)
     return st, Result.UNSUPPORTED
+
+
+def _return(st: AutopilotState, body: RigidBodyState, p: AutopilotParams) -> AutopilotState:
+    x, y, _ = body.pos_enu_m
+    climb = (x, y, max(body.pos_enu_m[2], st.home_enu_m[2] + p.rtl_alt_m))
+    return st._replace(mode=Mode.RTL, rtl_phase=0, target_enu_m=climb, ref_enu_m=body.pos_enu_m)
+
+
+def return_point(st: AutopilotState, pos_enu_m: Vec3) -> Vec3:
+    """Where Return lands: the nearest (horizontally) of home and the rally points."""
+    points = (st.home_enu_m, *st.rally_enu_m)
+    return min(points, key=lambda q: math.hypot(q[0] - pos_enu_m[0], q[1] - pos_enu_m[1]))
+
+
+def set_plan(
+    st: AutopilotState, body: RigidBodyState, plan: tuple[Waypoint, ...]
+) -> AutopilotState:
+    """A newly uploaded (or cleared) mission: flown from its first item; Mission mode
+    without one holds where the vehicle is."""
+    st = st._replace(plan=plan, mission=mission_mod.start(plan, st.mission))
+    if st.mode == Mode.MISSION and not plan:
+        return _at(st._replace(mode=Mode.HOLD), body)
+    return st
+
+
+def set_speed(st: AutopilotState, speed_mps: float | None) -> AutopilotState:
+    """DO_CHANGE_SPEED: the cruise speed from now on (None: MPC_XY_CRUISE)."""
+    return st._replace(speed_mps=speed_mps)
+
+
+def _cruise(st: AutopilotState, p: AutopilotParams) -> float:
+    return p.cruise_speed_mps if st.speed_mps is None else st.speed_mps
 
 
 def reposition(
@@ -274,8 +337,10 @@ def update(
         return _at(st._replace(mode=Mode.HOLD), body)  # setpoint stream lost
     if mode in (Mode.HOLD, Mode.POSITION):
         if st.ref_enu_m != st.target_enu_m:  # a reposition under way
-            ref = _toward(st.ref_enu_m, st.target_enu_m, p.cruise_speed_mps * dt_s)
+            ref = _toward(st.ref_enu_m, st.target_enu_m, _cruise(st, p) * dt_s)
             st = st._replace(ref_enu_m=ref)
+    elif mode == Mode.MISSION:
+        st = _fly_mission(st, body, t_s, dt_s, p)
     elif mode == Mode.TAKEOFF:
         ref = _toward(st.ref_enu_m, st.target_enu_m, p.climb_speed_mps * dt_s)
         st = st._replace(ref_enu_m=ref)
@@ -284,10 +349,11 @@ def update(
     elif mode == Mode.LAND:
         st = st._replace(ref_enu_m=_toward(st.ref_enu_m, st.target_enu_m, p.land_speed_mps * dt_s))
     elif mode == Mode.RTL:
-        ref = _toward(st.ref_enu_m, st.target_enu_m, p.cruise_speed_mps * dt_s)
+        ref = _toward(st.ref_enu_m, st.target_enu_m, _cruise(st, p) * dt_s)
         st = st._replace(ref_enu_m=ref)
         if ref == st.target_enu_m:
-            hx, hy, hz = st.home_enu_m
+            hx, hy, _ = return_point(st, ref)
+            hz = st.home_enu_m[2]
             if st.rtl_phase == 0:
                 st = st._replace(rtl_phase=1, target_enu_m=(hx, hy, ref[2]))
             elif st.rtl_phase == 1:
@@ -314,6 +380,37 @@ def update(
             return _at(st._replace(armed=False, mode=Mode.HOLD, landed_since_s=None), body)
         return st._replace(landed_since_s=since)
     return st._replace(landed_since_s=None)
+
+
+def _fly_mission(
+    st: AutopilotState, body: RigidBodyState, t_s: float, dt_s: float, p: AutopilotParams
+) -> AutopilotState:
+    lim = mission_mod.FlightLimits(
+        p.takeoff_alt_m, p.acceptance_radius_m, p.alt_acceptance_m, p.mission_end_action
+    )
+    run, target, speed = mission_mod.step(
+        st.plan,
+        st.mission,
+        body.pos_enu_m,
+        body.landed,
+        st.home_enu_m,
+        st.target_enu_m,
+        t_s,
+        lim,
+        st.speed_mps,
+    )
+    st = st._replace(mission=run, speed_mps=speed, target_enu_m=target.pos_enu_m)
+    if target.yaw_rad is not None:
+        st = st._replace(yaw_rad=target.yaw_rad)
+    if target.then == "rtl":
+        return _return(st, body, p)
+    if target.then == "land":
+        x, y, _ = body.pos_enu_m
+        return st._replace(
+            mode=Mode.LAND, target_enu_m=(x, y, st.home_enu_m[2] - 1.0), ref_enu_m=body.pos_enu_m
+        )
+    speed_now = p.climb_speed_mps if target.climb_only else _cruise(st, p)
+    return st._replace(ref_enu_m=_toward(st.ref_enu_m, target.pos_enu_m, speed_now * dt_s))
 
 
 def motors_idle(st: AutopilotState, body: RigidBodyState) -> bool:

@@ -31,6 +31,8 @@ class ParamSpec:
     lo: float
     hi: float
     doc: str
+    integer: bool = False
+    """Only whole numbers (an enum or a count)."""
 
 
 SPECS: tuple[ParamSpec, ...] = (
@@ -114,6 +116,43 @@ SPECS: tuple[ParamSpec, ...] = (
         0.1,
         10.0,
         "neighbour state timeout",
+    ),
+    ParamSpec(
+        "NAV_ACC_RAD",
+        "autopilot",
+        "acceptance_radius_m",
+        "m",
+        0.05,
+        200.0,
+        "mission waypoint acceptance radius",
+    ),
+    ParamSpec(
+        "NAV_MC_ALT_RAD",
+        "autopilot",
+        "alt_acceptance_m",
+        "m",
+        0.05,
+        10.0,
+        "mission waypoint altitude acceptance",
+    ),
+    ParamSpec(
+        "MPC_XY_VEL_MAX",
+        "autopilot",
+        "speed_max_mps",
+        "m/s",
+        0.5,
+        20.0,
+        "highest speed DO_CHANGE_SPEED may set",
+    ),
+    ParamSpec(
+        "MIS_END_ACT",
+        "autopilot",
+        "mission_end_action",
+        "enum",
+        0.0,
+        2.0,
+        "mission end: 0 hold, 1 return, 2 land",
+        integer=True,
     ),
     ParamSpec(
         "BAT1_CAPACITY", "battery", "capacity_mah", "mAh", 10.0, 100000.0, "battery capacity"
@@ -271,6 +310,8 @@ def set_value(t: Tunables, name: str, value: float) -> Tunables:
         raise ParamError(f"unknown parameter {name!r}")
     if not (math.isfinite(value) and spec.lo <= value <= spec.hi):
         raise ParamError(f"{name} = {value} is outside {spec.lo}..{spec.hi} {spec.unit}")
+    if spec.integer and value != int(value):
+        raise ParamError(f"{name} = {value} is not a whole number")
     group = _group(t, spec.group)
     head, _, tail = spec.field.partition(".")
     try:

@@ -26,8 +26,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from protocol import frames
-from protocol.mavlink import mavlink2, px4_custom_mode
+from protocol import frames, mavlink_ext
+from protocol.mavlink import FORMATION_MODE, MISSION_MODE, mavlink2, px4_custom_mode
 from vehicle_sim.autopilot.events import Event
 from vehicle_sim.autopilot.modes import AutopilotState, Mode
 from vehicle_sim.core import battery
@@ -43,7 +43,8 @@ PX4_MODES: dict[Mode, tuple[int, int]] = {
     Mode.TAKEOFF: (4, 2),
     Mode.LAND: (4, 6),
     Mode.RTL: (4, 5),
-    Mode.FORMATION: (4, 4),  # presented as AUTO.MISSION
+    Mode.MISSION: MISSION_MODE,
+    Mode.FORMATION: FORMATION_MODE,  # as PX4 presents an external (companion) mode
     Mode.OFFBOARD: (6, 0),
 }
 MODES_BY_PX4 = {v: k for k, v in PX4_MODES.items()}
@@ -60,6 +61,10 @@ DEFAULT_INTERVALS_S: dict[str, float] = {
     "HOME_POSITION": 2.0,
     "BATTERY_STATUS": 1.0,
     "AUTOPILOT_VERSION": 0.0,
+    "MISSION_CURRENT": 1.0,
+    "CURRENT_MODE": 2.0,
+    "PROTOCOL_VERSION": 0.0,
+    "AVAILABLE_MODES": 0.0,
 }
 """The API link's streams (where MAVSDK and MAVProxy connect), PX4 SITL-like;
 0.0: not streamed, sent on request (REQUEST_MESSAGE) or after a SET_MESSAGE_INTERVAL."""
@@ -98,11 +103,16 @@ CAPABILITIES = (
     | m.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
     | m.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
     | m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | m.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | m.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+    | m.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    | m.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
 )
 """AUTOPILOT_VERSION.capabilities: MAVLink 2 framing, bytewise parameters,
-COMMAND_INT, SET_POSITION_TARGET_LOCAL_NED. Not claimed: missions
-(MISSION_INT/FLOAT), FTP, SET_ATTITUDE_TARGET, SET_POSITION_TARGET_GLOBAL_INT,
-terrain, flight termination, fences, rally points, C-cast parameters."""
+COMMAND_INT, SET_POSITION_TARGET_LOCAL_NED, the mission protocol with INT items (and
+the deprecated float MISSION_ITEM / MISSION_REQUEST), fences and rally points. Not
+claimed: FTP, SET_ATTITUDE_TARGET, SET_POSITION_TARGET_GLOBAL_INT, terrain, flight
+termination, C-cast parameters."""
 SOFTWARE_VERSION = (0, 1, 0)
 """The project's version (pyproject.toml), in AUTOPILOT_VERSION.flight_sw_version."""
 UID_BASE = 0x5357_4D53_0000_0000  # "SWMS": swarm-sitl; the vehicle id is the low bits
@@ -357,6 +367,14 @@ def due_table(every: dict[str, int], phase: Callable[[int], int]) -> list[list[s
     return [due_streams(every, phases.__getitem__, t) for t in range(span)]
 
 
-MESSAGE_IDS: dict[int, str] = {
-    getattr(m, f"MAVLINK_MSG_ID_{name}"): name for name in DEFAULT_INTERVALS_S
+_EXT_IDS = {
+    "PROTOCOL_VERSION": mavlink_ext.PROTOCOL_VERSION_ID,
+    "AVAILABLE_MODES": mavlink_ext.AVAILABLE_MODES_ID,
+    "CURRENT_MODE": mavlink_ext.CURRENT_MODE_ID,
 }
+MESSAGE_IDS: dict[int, str] = {
+    _EXT_IDS.get(name) or getattr(m, f"MAVLINK_MSG_ID_{name}"): name for name in DEFAULT_INTERVALS_S
+}
+SERVICE_MESSAGES = frozenset({"MISSION_CURRENT", "CURRENT_MODE", "PROTOCOL_VERSION", "AVAILABLE_MODES"})
+"""Built by the shell with vehicle_sim.autopilot.services (they need the mission plans'
+ids and the commanded mode), not by `build`."""

@@ -57,6 +57,7 @@ from vehicle_sim.core.dynamics import landed_state
 from vehicle_sim.core.params import AirframeParams, VehicleParams
 from vehicle_sim.core.vehicle import initial_vehicle_state
 from vehicle_sim.formation.law import AgentState, LeaderState
+from vehicle_sim.node import mav_services
 from vehicle_sim.node.clocks import ClockLoops
 from vehicle_sim.node.fleet_link import FleetLink
 from vehicle_sim.node.mav_link import UdpMavLink
@@ -162,6 +163,9 @@ class VehicleProcess(ClockLoops):
         self.dropped_setpoints = 0
         self._warned_frames: set[int] = set()
         self.param_server = ParamServer(self.params, self.ap_params)
+        self.fence_items: tuple[object, ...] = ()
+        self.services = mav_services.MavServices(self)
+        """The mission protocol and the small services (vehicle_sim.node.mav_services)."""
         self._due_tables: list[list[list[str]] | None] = [None, None]
         """Per link: the streams due at each tick of one common period of the
         link's streams (see _due); None: rebuilt at the next tick; []: no table
@@ -280,6 +284,9 @@ class VehicleProcess(ClockLoops):
                     self._setpoint(msg)
                 elif kind in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
                     self._param(link, msg, kind)
+                elif kind in mav_services.KINDS:
+                    self.services.handle(link, index, msg, kind)
+        self.services.poll()
 
     def _formation_ready(self) -> bool:
         fl = self.fleet_link
@@ -307,6 +314,10 @@ class VehicleProcess(ClockLoops):
                 self._set_interval(index, *out.interval)
             if out.send_once is not None:
                 self.pending_once[index].add(out.send_once)
+                self.services.modes_index[index] = out.modes_index
+            if self.ap.mode != before.mode:
+                self.services.intended = self.ap.mode
+            self.services.after_change()
         link.send(m.MAVLink_command_ack_message(c.command, result, 0, 0, *sender))
         if out is not None:
             landed = body.landed
@@ -435,6 +446,8 @@ class VehicleProcess(ClockLoops):
             | int(info.prohibited_obstacle) << 2
         )
         body = self.state.vehicle.body
+        if self.ap.mission is not ap_before.mission or self.ap.mode != ap_before.mode:
+            self.services.after_change()
         if events.changed(ap_before, self.ap, landed_before, body.landed):
             for ev in events.transition(ap_before, self.ap, landed_before, body.landed, False):
                 self.announce(ev)
@@ -471,6 +484,9 @@ class VehicleProcess(ClockLoops):
             once.clear()
             batch = []
             for name in due:
+                if name in telemetry.SERVICE_MESSAGES:
+                    batch.extend(self.services.build(name, index))
+                    continue
                 if name not in built:
                     built[name] = telemetry.build(
                         name, self.ap, body, self.ctx, self.t_s, self.battery, bp
