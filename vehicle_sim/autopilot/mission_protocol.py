@@ -125,7 +125,7 @@ class MissionServer:
     # --- the stored plans ------------------------------------------------------
     def _commit(self, mission_type: int, items: tuple[Item, ...]) -> None:
         new_id = plan_id(items)
-        if items != self.plans[mission_type] or new_id != self.ids[mission_type]:
+        if new_id != self.ids[mission_type]:  # the id is the content's (NaN-safe) hash
             self.changed.add(mission_type)
         self.plans[mission_type] = items
         self.ids[mission_type] = new_id

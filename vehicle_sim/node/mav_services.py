@@ -101,10 +101,12 @@ class MavServices:
         MISSION_CURRENT and CURRENT_MODE at once when what they say changed."""
         p = self.proc
         ap = p.ap
-        for seq in ap.mission.reached:
-            msg = m.MAVLink_mission_item_reached_message(seq)
-            for link in p.links:
-                link.send(msg)
+        if ap.mission.reached:
+            for seq in ap.mission.reached:
+                msg = m.MAVLink_mission_item_reached_message(seq)
+                for link in p.links:
+                    link.send(msg)
+            ap = p.ap = ap._replace(mission=ap.mission._replace(reached=()))  # sent once
         self.missions.current_seq = ap.mission.seq
         said = services.mission_current_key(ap, self.missions.ids)
         if said != self._said:
