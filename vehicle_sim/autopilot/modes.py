@@ -327,6 +327,8 @@ def update(
     st: AutopilotState, body: RigidBodyState, t_s: float, dt_s: float, p: AutopilotParams
 ) -> AutopilotState:
     """Advance the mode logic one control period (transitions and the carrot)."""
+    if st.mission.reached:  # the items completed in the last period only
+        st = st._replace(mission=st.mission._replace(reached=()))
     if not st.armed:
         mode = _disarmed_mode(st.mode)
         if mode == Mode.OFFBOARD and _setpoint_lost(st, t_s, p):
@@ -377,7 +379,9 @@ def update(
         since = st.landed_since_s if st.landed_since_s is not None else t_s
         wait = p.disarm_after_land_s if st.mode == Mode.LAND else p.disarm_preflight_s
         if t_s - since >= wait:
-            return _at(st._replace(armed=False, mode=Mode.HOLD, landed_since_s=None), body)
+            return _at(
+                st._replace(armed=False, mode=Mode.HOLD, landed_since_s=None, speed_mps=None), body
+            )
         return st._replace(landed_since_s=since)
     return st._replace(landed_since_s=None)
 
