@@ -17,7 +17,7 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 from swarm_sitl.conform.link import Link
-from swarm_sitl.conform.messages import mavall, new_parser
+from swarm_sitl.conform.messages import mavall, new_parser, with_header
 
 m = mavall
 CLIENT_SYSID = 246  # not 245 (MAVSDK), 250 (our ground station), 255 (QGC, MAVProxy)
@@ -70,7 +70,7 @@ class Client:
         self.frames_v1 = 0
         self.frames_v2 = 0
         self.seq_frames = 0
-        self.seq_gaps = 0
+        self.seq_lost = 0
         self._last_seq: dict[int, int] = {}
 
     # --- the target -----------------------------------------------------------
@@ -156,8 +156,8 @@ class Client:
         last = self._last_seq.get(comp)
         if last is not None:
             self.seq_frames += 1
-            if seq != (last + 1) % 256:
-                self.seq_gaps += 1
+            # as pymavlink and QGroundControl count loss: the numbers skipped
+            self.seq_lost += (seq - last - 1) % 256
         self._last_seq[comp] = seq
 
     def pump(self, timeout_s: float) -> list[Any]:
@@ -165,7 +165,7 @@ class Client:
         got = self.link.receive(self._left(timeout_s))
         self.send_heartbeat(due_only=True)
         out = []
-        for msg in got:
+        for msg in map(with_header, got):
             if msg.get_srcSystem() != self.sysid:
                 continue
             self._count(msg)

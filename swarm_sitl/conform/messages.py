@@ -35,7 +35,25 @@ def new_parser(sysid: int, compid: int) -> Any:
 
 
 def msg_id(msg: Any) -> int:
+    """The message id, from the frame's header for one pymavlink did not decode
+    (its get_msgId() is -2 then)."""
+    buf = msg.get_msgbuf()
+    if buf and buf[0] == 0xFD and len(buf) >= _HEADER_V2:
+        return int(buf[7] | buf[8] << 8 | buf[9] << 16)
     return int(msg.get_msgId())
+
+
+def with_header(msg: Any) -> Any:
+    """A message pymavlink did not decode gets the header fields of its frame
+    (pymavlink leaves them 0: source system and component, sequence)."""
+    buf = msg.get_msgbuf()
+    if msg.get_msgId() == mavall.MAVLINK_MSG_ID_UNKNOWN and buf and len(buf) >= _HEADER_V2:
+        if buf[0] == 0xFD:
+            msg._header = mavall.MAVLink_header(msg_id(msg), buf[2], buf[3], buf[1], buf[4],
+                                                buf[5], buf[6])
+        elif buf[0] == 0xFE:
+            msg._header = mavall.MAVLink_header(buf[5], 0, 0, buf[1], buf[2], buf[3], buf[4])
+    return msg
 
 
 def _payload(msg: Any, want_id: int) -> bytes | None:

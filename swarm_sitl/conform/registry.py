@@ -106,6 +106,8 @@ def run_rule(rule: Rule, ctx: Context) -> Outcome:
         result = fail(f"timed out after {rule.timeout_s:g} s")
     except EndpointError as exc:
         result = fail(f"link lost: {exc}")
+    except Exception as exc:  # a message the rule did not expect must not end the run
+        result = fail(f"the rule stopped on {type(exc).__name__}: {exc}")
     finally:
         ctx.client.deadline = None
     return Outcome(rule, result, time.monotonic() - t0)
