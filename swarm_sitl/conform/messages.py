@@ -49,8 +49,9 @@ def with_header(msg: Any) -> Any:
     buf = msg.get_msgbuf()
     if msg.get_msgId() == mavall.MAVLINK_MSG_ID_UNKNOWN and buf and len(buf) >= _HEADER_V2:
         if buf[0] == 0xFD:
-            msg._header = mavall.MAVLink_header(msg_id(msg), buf[2], buf[3], buf[1], buf[4],
-                                                buf[5], buf[6])
+            msg._header = mavall.MAVLink_header(
+                msg_id(msg), buf[2], buf[3], buf[1], buf[4], buf[5], buf[6]
+            )
         elif buf[0] == 0xFE:
             msg._header = mavall.MAVLink_header(buf[5], 0, 0, buf[1], buf[2], buf[3], buf[4])
     return msg

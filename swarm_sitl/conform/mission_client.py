@@ -8,6 +8,7 @@ requests that had to be sent again (0: everything on the first try)."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -75,6 +76,13 @@ def _typed(mission_type: int) -> Any:
     return lambda msg: getattr(msg, "mission_type", 0) == mission_type
 
 
+def _item_of_seq(seq: int, mission_type: int) -> Callable[[Any], bool]:
+    def match(msg: Any) -> bool:
+        return bool(msg.seq == seq and getattr(msg, "mission_type", 0) == mission_type)
+
+    return match
+
+
 def request_count(c: Client, mission_type: int, t: Transfer) -> int | None:
     """MISSION_REQUEST_LIST until a MISSION_COUNT of the type (None: none came)."""
     for attempt in range(MAX_RETRIES + 1):
@@ -101,7 +109,7 @@ def download(c: Client, mission_type: int) -> Transfer:
             it = c.recv(
                 {"MISSION_ITEM_INT"},
                 ACK_TIMEOUT_S,
-                lambda x, s=seq: x.seq == s and _typed(mission_type)(x),
+                _item_of_seq(seq, mission_type),
             )
             if it is not None:
                 t.items.append(item_of(it))

@@ -65,7 +65,8 @@ def download(c: Client, target_component: int = 0, reread: bool = True) -> Param
             for i in batch:
                 c.send(m.MAVLink_param_request_read_message(c.target[0], 1, b"", i))
                 pl.reread += 1
-            c.collect("PARAM_VALUE", 1.0, cond=lambda p: bool(_take(pl, p)) and False, limit=0)
+            for pv in c.collect("PARAM_VALUE", 1.0):
+                _take(pl, pv)
     return pl
 
 

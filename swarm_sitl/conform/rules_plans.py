@@ -6,12 +6,13 @@ MISSION_CURRENT."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 from protocol.frames import Home, enu_to_geodetic
 from swarm_sitl.conform import mission_client as mc
 from swarm_sitl.conform.client import CheckError, Client, m
-from swarm_sitl.conform.registry import Context, Result, fail, na, ok, rule
+from swarm_sitl.conform.registry import Check, Context, Result, fail, na, ok, rule
 from swarm_sitl.conform.rules_identity import CAP, capabilities
 
 NAN = math.nan
@@ -91,6 +92,15 @@ def _capable(ctx: Context, mission_type: int) -> bool | None:
     return bool(caps & CAP["MISSION_FENCE" if mission_type == 1 else "MISSION_RALLY"])
 
 
+def _for_type(body: Callable[[Context, int], Result], mission_type: int) -> Check:
+    """The rule `body` for one plan type."""
+
+    def check(ctx: Context) -> Result:
+        return body(ctx, mission_type)
+
+    return check
+
+
 def _download_rule(ctx: Context, mission_type: int) -> Result:
     c, name = ctx.client, mc.TYPE_NAMES[mission_type]
     capable = _capable(ctx, mission_type)
@@ -111,7 +121,7 @@ for _t, _name in mc.TYPE_NAMES.items():
         "ITEM_INT of each, our ACK",
         "mission protocol; QGC connect (PlanManager)",
         timeout_s=40.0,
-    )(lambda ctx, t=_t: _download_rule(ctx, t))
+    )(_for_type(_download_rule, _t))
 
 
 def _differs(sent: list[mc.Item], got: list[mc.Item]) -> str:
@@ -160,7 +170,7 @@ for _t, _name in mc.TYPE_NAMES.items():
         "downloads the same, clears; the vehicle's own plan restored",
         "mission protocol (upload, MISSION_CLEAR_ALL); the plan types are stored apart",
         timeout_s=60.0,
-    )(lambda ctx, t=_t: _upload_rule(ctx, t))
+    )(_for_type(_upload_rule, _t))
 
 
 @rule(

@@ -5,6 +5,7 @@ sequence."""
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 from protocol.mavlink import PX4Mode, decode_px4_custom_mode, mode_name
@@ -35,6 +36,13 @@ def modes_decode(ctx: Context) -> Result:
     return ok(f"custom_mode {hb.custom_mode} = {mode_name(main, sub)} (main {main}, sub {sub})")
 
 
+def _mode_index(index: int) -> Callable[[Any], bool]:
+    def match(msg: Any) -> bool:
+        return bool(msg.mode_index == index)
+
+    return match
+
+
 def available_modes(ctx: Context) -> tuple[str, list[Any]]:
     """AVAILABLE_MODES as QGC asks (index 1, 2, ... one at a time): ('ok', modes)
     or (why not, modes so far). Cached for the run."""
@@ -49,7 +57,7 @@ def available_modes(ctx: Context) -> tuple[str, list[Any]]:
             MSG_ID_AVAILABLE_MODES,
             "AVAILABLE_MODES",
             index,
-            cond=lambda x, i=index: x.mode_index == i,
+            cond=_mode_index(index),
         )
         if result != m.MAV_RESULT_ACCEPTED:
             why = f"mode {index}: {result_name(result)}"

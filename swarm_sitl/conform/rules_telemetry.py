@@ -23,8 +23,7 @@ STREAMS = ("SYS_STATUS", "ATTITUDE", "GLOBAL_POSITION_INT", "EXTENDED_SYS_STATE"
 def telemetry_streams(ctx: Context) -> Result:
     c = ctx.client
     c.drain()
-    seen: set[str] = set()
-    c.collect(STREAMS, 5.0, cond=lambda msg: bool(seen.add(msg.get_type())) and False)
+    seen = {msg.get_type() for msg in c.collect(STREAMS, 5.0)}
     missing = [s for s in STREAMS if s not in seen]
     if missing:
         return fail(f"missing {', '.join(missing)}")
