@@ -168,6 +168,8 @@ def params_read(ctx: Context) -> Result:
 )
 def params_set_echo(ctx: Context) -> Result:
     pl = param_list(ctx)
+    if not pl.by_index:
+        return fail("no parameter list (PARAM_REQUEST_LIST not answered)")
     real = [pv for _, pv in sorted(pl.by_index.items()) if pv.param_type == m.MAV_PARAM_TYPE_REAL32]
     if not real:
         return na("no REAL32 parameter in the list")
@@ -196,6 +198,8 @@ def params_set_echo(ctx: Context) -> Result:
 )
 def params_set_unknown(ctx: Context) -> Result:
     pl = param_list(ctx)
+    if not pl.by_index:
+        return fail("no parameter list (PARAM_REQUEST_LIST not answered)")
     name = "NO_SUCH_PARAM_X"
     if any(pv.param_id == name for pv in pl.by_index.values()):
         raise CheckError(f"the list has {name}")

@@ -101,11 +101,25 @@ def _for_type(body: Callable[[Context, int], Result], mission_type: int) -> Chec
     return check
 
 
+def plan_download(ctx: Context, mission_type: int) -> mc.Transfer:
+    """The vehicle's plan of the type; a type that did not answer a download once
+    fails again at once (its timeouts are not waited for again in this run)."""
+    key = f"plan-silent:{mission_type}"
+    if key in ctx.facts:
+        raise CheckError(f"{ctx.facts[key]} (in an earlier rule)")
+    try:
+        return mc.download(ctx.client, mission_type)
+    except CheckError as exc:
+        if "no MISSION_COUNT" in str(exc):
+            ctx.facts[key] = str(exc)
+        raise
+
+
 def _download_rule(ctx: Context, mission_type: int) -> Result:
-    c, name = ctx.client, mc.TYPE_NAMES[mission_type]
+    name = mc.TYPE_NAMES[mission_type]
     capable = _capable(ctx, mission_type)
     try:
-        t = mc.download(c, mission_type)
+        t = plan_download(ctx, mission_type)
     except CheckError as exc:
         if capable is False:
             return na(f"no MISSION_{name.upper()} capability, and {exc}")
@@ -137,7 +151,7 @@ def _upload_rule(ctx: Context, mission_type: int) -> Result:
     c, name = ctx.client, mc.TYPE_NAMES[mission_type]
     capable = _capable(ctx, mission_type)
     try:
-        original = mc.download(c, mission_type).items
+        original = plan_download(ctx, mission_type).items
     except CheckError as exc:
         if capable is False:
             return na(f"no MISSION_{name.upper()} capability, and {exc}")
@@ -181,7 +195,7 @@ for _t, _name in mc.TYPE_NAMES.items():
 )
 def mission_request_deprecated(ctx: Context) -> Result:
     c = ctx.client
-    original = mc.download(c, 0).items
+    original = plan_download(ctx, 0).items
     restore = ""
     try:
         if not original:
