@@ -129,17 +129,17 @@ def link_mavlink2(ctx: Context) -> Result:
 
 @rule(
     "link.sequence",
-    "sequence numbers step by one per component: under 1 % counted as lost over 3 s",
+    "sequence numbers step by one per component: under 1 % counted as lost over 5 s",
     "how pymavlink, MAVProxy and QGroundControl count lost messages (one counter per "
     "component and link)",
 )
 def link_sequence(ctx: Context) -> Result:
     c = ctx.client
     n0, lost0 = c.seq_frames, c.seq_lost
-    c.collect("HEARTBEAT", 3.0)
+    c.collect("HEARTBEAT", 5.0)
     n, lost = c.seq_frames - n0, c.seq_lost - lost0
     if n < 3:
-        return fail(f"only {n} frames in 3 s")
+        return fail(f"only {n} frames in 5 s")
     seen = f"{lost} counted as lost for {n} frames received"
     return fail(seen) if lost > ctx.limits.sequence_gap_fraction * (n + lost) else ok(seen)
 

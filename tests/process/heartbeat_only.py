@@ -19,14 +19,18 @@ HOLD = 4 << 16 | 3 << 24  # PX4 AUTO/LOITER
 
 def main() -> None:
     conn = mavutil.mavlink_connection(
-        sys.argv[1], source_system=int(sys.argv[2]) if len(sys.argv) > 2 else 1,
+        sys.argv[1],
+        source_system=int(sys.argv[2]) if len(sys.argv) > 2 else 1,
         source_component=1,
     )
     m = mavutil.mavlink
     while True:
         conn.mav.heartbeat_send(
-            m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_PX4, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-            HOLD, m.MAV_STATE_STANDBY,
+            m.MAV_TYPE_QUADROTOR,
+            m.MAV_AUTOPILOT_PX4,
+            m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            HOLD,
+            m.MAV_STATE_STANDBY,
         )
         while conn.recv_match(blocking=False) is not None:
             pass  # read and ignore everything

@@ -33,8 +33,9 @@ ALL = {r.id for r in all_rules()}
 
 def conform(*args: str, timeout_s: float = 900.0) -> tuple[int, dict[str, tuple[str, str]], str]:
     """Run the command; (exit code, {rule: (status, detail)}, output)."""
-    proc = subprocess.run([*CLI, "conform", *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=timeout_s)
+    proc = subprocess.run(
+        [*CLI, "conform", *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout_s
+    )
     lines = {}
     for text in proc.stdout.splitlines():
         if mt := LINE.match(text):
@@ -55,8 +56,7 @@ def vehicle(tmp_path_factory: pytest.TempPathFactory) -> Iterator[PortPlan]:
 def test_our_vehicle_passes_every_rule_with_flight(vehicle: PortPlan, tmp_path: Path) -> None:
     api = vehicle.vehicle_api_remote(1)[1]
     report = tmp_path / "report.md"
-    code, lines, out = conform(f"udpin:127.0.0.1:{api}", "--allow-flight", "--report",
-                               str(report))
+    code, lines, out = conform(f"udpin:127.0.0.1:{api}", "--allow-flight", "--report", str(report))
     assert set(lines) == ALL, out
     failed = {k: v for k, v in lines.items() if v[0] != "PASS"}
     assert not failed, out
@@ -66,14 +66,22 @@ def test_our_vehicle_passes_every_rule_with_flight(vehicle: PortPlan, tmp_path: 
 
 
 def test_qgc_connect_sequence_completes_every_step_first_try(vehicle: PortPlan) -> None:
-    client, ident = open_client(f"udpin:127.0.0.1:{vehicle.vehicle_api_remote(1)[1]}", 1, 30.0)
+    client, _ident = open_client(f"udpin:127.0.0.1:{vehicle.vehicle_api_remote(1)[1]}", 1, 30.0)
     try:
         steps = QgcConnect(client).run()
     finally:
         client.link.close()
     names = [s.name for s in steps]
-    assert names == ["autopilot version", "protocol version", "standard modes",
-                     "component metadata", "parameters", "mission", "fence", "rally"]
+    assert names == [
+        "autopilot version",
+        "protocol version",
+        "standard modes",
+        "component metadata",
+        "parameters",
+        "mission",
+        "fence",
+        "rally",
+    ]
     for s in steps:
         assert s.first_try, s
     assert all(s.status == "ok" for s in steps if s.name != "component metadata"), steps
@@ -87,8 +95,17 @@ def test_other_endpoint_forms(vehicle: PortPlan, form: str) -> None:
         endpoint = f"udpout:127.0.0.1:{vehicle.vehicle_api_local(1)[1]}"
     else:
         endpoint = f"udp:127.0.0.1:{vehicle.vehicle_api_remote(1)[1]}"
-    code, lines, out = conform(endpoint, "--sysid", "1", "--rule", "identity.autopilot-version",
-                               "--rule", "params.list", "--rule", "flight.arm-disarm")
+    code, lines, out = conform(
+        endpoint,
+        "--sysid",
+        "1",
+        "--rule",
+        "identity.autopilot-version",
+        "--rule",
+        "params.list",
+        "--rule",
+        "flight.arm-disarm",
+    )
     assert code == 0, out
     assert lines["identity.autopilot-version"][0] == "PASS", out
     assert lines["params.list"][0] == "PASS", out
@@ -98,14 +115,24 @@ def test_other_endpoint_forms(vehicle: PortPlan, form: str) -> None:
 def test_a_heartbeat_only_endpoint_fails_the_right_rules(tmp_path: Path) -> None:
     plan = PortPlan(free_port_offset(1))
     port = plan.vehicle_api_remote(1)[1]
-    script = [sys.executable, str(ROOT / "tests" / "process" / "heartbeat_only.py"),
-              f"udpout:127.0.0.1:{port}", "7"]
+    script = [
+        sys.executable,
+        str(ROOT / "tests" / "process" / "heartbeat_only.py"),
+        f"udpout:127.0.0.1:{port}",
+        "7",
+    ]
     with child_process(script, tmp_path / "hb.log"):
         code, lines, out = conform(f"udpin:127.0.0.1:{port}")
     assert code == 1 and set(lines) == ALL, out
     status = {k: v[0] for k, v in lines.items()}
-    passing = {"heartbeat.present", "heartbeat.rate", "heartbeat.content", "link.mavlink2",
-               "link.sequence", "modes.heartbeat-decode"}
+    passing = {
+        "heartbeat.present",
+        "heartbeat.rate",
+        "heartbeat.content",
+        "link.mavlink2",
+        "link.sequence",
+        "modes.heartbeat-decode",
+    }
     na = {"ping", "timesync"} | FLIGHT
     assert {k for k, s in status.items() if s == "PASS"} == passing, out
     assert {k for k, s in status.items() if s == "N/A"} == na, out
@@ -146,8 +173,9 @@ def test_conform_against_a_vehicle_of_a_running_launch(tmp_path: Path) -> None:
     scenario.write_text(fleet_scenario_text(2, 120.0))
     proc = start_launch(scenario, tmp_path / "out", "--port-offset", str(offset), "--no-web")
     try:
-        code, lines, out = conform(f"udpin:127.0.0.1:{plan.vehicle_api_remote(2)[1]}",
-                                   "--sysid", "2", "--wait", "60")
+        code, lines, out = conform(
+            f"udpin:127.0.0.1:{plan.vehicle_api_remote(2)[1]}", "--sysid", "2", "--wait", "60"
+        )
     finally:
         stop_process(proc)
     assert set(lines) == ALL, out
