@@ -5,9 +5,11 @@ FROM python:3.11-slim
 
 WORKDIR /opt/swarm-sitl
 COPY pyproject.toml setup.py README.md ./
-COPY vehicle_sim ./vehicle_sim
-COPY gcs ./gcs
 COPY protocol ./protocol
+COPY world ./world
+COPY vehicle_sim ./vehicle_sim
+COPY results ./results
+COPY gcs ./gcs
 COPY swarm_sitl ./swarm_sitl
 # a C compiler for the install only: setup.py compiles the flight core with
 # mypyc (about 2.5x faster); it is removed again in the same layer

@@ -1,9 +1,12 @@
 """The ground station's MAVLink side: one UDP port that every vehicle's
 ground-station link sends to (as QGroundControl's 14550), demultiplexed by
-system id; heartbeat monitoring (and our own 1 Hz GCS heartbeat to every
-vehicle); commands with the retry protocol; one .tlog per vehicle; optional
+system id (a system id belongs to the address it was first heard from, for
+the station's lifetime: frames claiming it from another address are dropped,
+counted, and a warning names both addresses); heartbeat monitoring (and our
+own 1 Hz GCS heartbeat to every vehicle); commands with the retry protocol; one .tlog per vehicle; optional
 MAVLink 2 signing (protocol.signing). Malformed and wrongly signed datagrams
-are counted and dropped.
+are counted and dropped; so is telemetry whose fields cannot be used
+(gcs.intake), before the recorder or the view sees it.
 """
 
 from __future__ import annotations
@@ -16,11 +19,15 @@ from pathlib import Path
 from typing import Any
 
 from gcs.commands import CommandTracker, PendingCommand
+from gcs.intake import printable, telemetry_fault
 from gcs.tlog import TlogWriter
+from protocol.faults import InputFaults
 from protocol.mavlink import (
     AUTOPILOT_COMPID,
     GCS_COMPID,
     GCS_SYSID,
+    VEHICLE_SYSID_MAX,
+    VEHICLE_SYSID_MIN,
     mavlink2,
     parse_datagram,
 )
@@ -46,6 +53,8 @@ class VehicleLinkState:
     messages: int = 0
     last_text: str = ""
     """The latest STATUSTEXT (e.g. why a command was refused)."""
+    last_message_s: float = -1e9
+    """Station clock of the last message from this vehicle's address."""
 
     def alive(self, now_s: float) -> bool:
         return now_s - self.last_heartbeat_s < HEARTBEAT_TIMEOUT_S
@@ -62,6 +71,7 @@ class MavHub:
     signing_key: bytes | None = None
     """With a key, everything sent is signed and only messages signed with it
     are taken in (protocol.signing)."""
+    log: Callable[[str], None] = lambda line: print(line, flush=True)
 
     def __post_init__(self) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -76,13 +86,17 @@ class MavHub:
         self.tracker = CommandTracker()
         self.tlogs: dict[int, TlogWriter] = {}
         self._last_beat_s = -1e9
+        self.faults = InputFaults("gcs", self.log, self.clock)
+        """Messages dropped at this boundary, by (kind, reason)."""
 
     def fileno(self) -> int:
         return self.sock.fileno()
 
     def poll(self) -> int:
         """Read the waiting datagrams (at most MAX_DATAGRAMS_PER_POLL); returns the
-        number of messages taken in."""
+        number of messages taken in. Each message is handled inside the input
+        boundary: one that is refused or whose handling raises is counted in
+        `faults` (kind, reason), logged once per kind and period, and dropped."""
         now = self.clock()
         count = 0
         for _ in range(MAX_DATAGRAMS_PER_POLL):
@@ -95,26 +109,10 @@ class MavHub:
             msgs, bad = parse_datagram(self._rx, data)
             self.bad_datagrams += bad
             for msg in msgs:
-                sysid = msg.get_srcSystem()
-                if msg.get_srcComponent() != AUTOPILOT_COMPID or not 1 <= sysid <= 244:
-                    continue
-                v = self.vehicles.get(sysid)
-                if v is None:
-                    v = self.vehicles[sysid] = VehicleLinkState(sysid, addr)
-                v.address, v.messages = addr, v.messages + 1
-                self._log(sysid, msg, now)
-                kind = msg.get_type()
-                if kind == "HEARTBEAT":
-                    v.last_heartbeat_s = now
-                    v.armed = bool(msg.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED)
-                    v.custom_mode = msg.custom_mode
-                elif kind == "COMMAND_ACK" and msg.target_system in (0, GCS_SYSID):
-                    self.tracker.ack(now, sysid, msg.command, msg.result)
-                elif kind == "STATUSTEXT":
-                    v.last_text = str(msg.text)
-                if self.on_message is not None:
-                    self.on_message(sysid, msg)
-                count += 1
+                try:
+                    count += self._take(msg, addr, now)
+                except Exception as exc:  # the boundary: one message, never the loop
+                    self.faults.failed(msg.get_type(), exc, addr)
         for cmd in self.tracker.due(now):
             self._send_command(cmd)
         if now - self._last_beat_s >= GCS_HEARTBEAT_PERIOD_S:
@@ -125,6 +123,49 @@ class MavHub:
             for sysid in self.vehicles:
                 self.send(sysid, beat)
         return count
+
+    def _take(self, msg: Any, addr: tuple[str, int], now: float) -> int:
+        """One message: who sent it (a vehicle autopilot, from its own address),
+        whether its fields can be used, then the link state and `on_message`."""
+        sysid = msg.get_srcSystem()
+        kind = msg.get_type()
+        if msg.get_srcComponent() != AUTOPILOT_COMPID or not (
+            VEHICLE_SYSID_MIN <= sysid <= VEHICLE_SYSID_MAX
+        ):
+            self.faults.counts[(kind, "not from a vehicle autopilot")] += 1  # not logged: normal
+            return 0
+        v = self.vehicles.get(sysid)
+        if v is None:
+            v = self.vehicles[sysid] = VehicleLinkState(sysid, addr, last_message_s=now)
+        elif addr != v.address:
+            # never handed over: a flood can silence the real vehicle for a
+            # while (its datagrams lost in a full socket buffer), and the
+            # spoofer would then own its id; a vehicle keeps its ports
+            self.faults.refuse(
+                kind,
+                "system id claimed from another address",
+                f"{addr[0]}:{addr[1]}",
+                f"vehicle {sysid} is at {v.address[0]}:{v.address[1]}",
+            )
+            return 0
+        v.last_message_s = now
+        self._log(sysid, msg, now)  # the tlog: what this vehicle's address sent
+        why = telemetry_fault(msg)
+        if why is not None:
+            self.faults.refuse(kind, why, f"vehicle {sysid}")
+            return 0
+        v.messages += 1
+        if kind == "HEARTBEAT":
+            v.last_heartbeat_s = now
+            v.armed = bool(msg.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED)
+            v.custom_mode = msg.custom_mode
+        elif kind == "COMMAND_ACK" and msg.target_system in (0, GCS_SYSID):
+            self.tracker.ack(now, sysid, msg.command, msg.result)
+        elif kind == "STATUSTEXT":
+            v.last_text = printable(str(msg.text))
+        if self.on_message is not None:
+            self.on_message(sysid, msg)
+        return 1
 
     def _log(self, sysid: int, msg: Any, now_s: float) -> None:
         if self.tlog_dir is None:

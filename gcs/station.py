@@ -134,6 +134,7 @@ class GroundStation:
             self.clock,
             self._on_mavlink,
             signing_key=self.signing_key,
+            log=self.log,
         )
         f = self.fleet
         block = zenoh.CongestionControl.BLOCK  # never drop these
@@ -230,11 +231,19 @@ class GroundStation:
         self._take_states(self.mailbox.drain())
 
     def _take_states(self, items: list[tuple[str, float, bytes]]) -> None:
-        for _, _, data in items:
+        n = self.scenario.n_vehicles
+        for tag, _, data in items:
             try:
                 st = payloads.decode(data, payloads.VehicleState)
             except payloads.PayloadError:
                 self.rejected += 1
+                continue
+            except Exception as exc:  # the boundary: one sample, never the loop
+                self.rejected += 1
+                self.hub.faults.failed(f"zenoh {tag}", exc)
+                continue
+            if st.vid > n:
+                self.rejected += 1  # not a vehicle of this scenario
                 continue
             self.states.setdefault(st.vid, {})[st.tick] = st
 
@@ -513,10 +522,15 @@ class GroundStation:
             "method": self.method,
             "source": "mavlink telemetry",
         }
-        metrics.update(compute_metrics(traj, metric_params(self.scenario)))
+        failure = None
+        try:
+            metrics.update(compute_metrics(traj, metric_params(self.scenario)))
+        except Exception as exc:  # e.g. no telemetry at all: the files still get written
+            failure = f"the metrics could not be computed ({type(exc).__name__}: {exc})"
+            metrics["error"] = failure
         metrics["wall_time_s"] = wall_time_s
         metrics["real_time_factor"] = (
-            metrics["sim_time_s"] / wall_time_s if wall_time_s > 0 else math.inf
+            metrics.get("sim_time_s", 0.0) / wall_time_s if wall_time_s > 0 else math.inf
         )
         metrics["rejected_payloads"] = self.rejected
         metrics["clock"] = "lockstep" if self.mission_t0 is None else f"realtime x{self.speed:g}"
@@ -537,6 +551,8 @@ class GroundStation:
             # how much CPU the whole host had left over the mission (None off Linux)
             metrics["host_cpu_idle_fraction"] = self.host_idle
         metrics["bad_mavlink_datagrams"] = self.hub.bad_datagrams
+        metrics["dropped_mavlink"] = self.hub.faults.as_dict()
+        metrics["dropped_mavlink_total"] = self.hub.faults.total
         metrics["lost_vehicles"] = {str(v): t for v, t in sorted(self.lost.items())}
         metrics["landed"] = getattr(self, "landed", None)
         metrics["signing_rejections"] = self.hub.signing_rejections()
@@ -548,7 +564,9 @@ class GroundStation:
                 phases["mission"], 1e-9
             )
         if self.out_dir is not None:
-            write_outputs(self.out_dir, self.scenario, self.method, traj, metrics)
+            write_outputs(self.out_dir, self.scenario, self.method, traj, metrics, log=self.log)
+        if failure is not None:
+            raise StationError(f"{failure}; trajectory.npz and metrics.json were written")
         return metrics
 
     def _start_fleet(
@@ -646,8 +664,11 @@ class GroundStation:
 
     def _armed(self) -> list[int]:
         """Vehicles armed now (a vehicle landed from the browser view is not)."""
+        n = self.scenario.n_vehicles
         return [
-            v for v, link in sorted(self.hub.vehicles.items()) if link.armed and v not in self.lost
+            v
+            for v, link in sorted(self.hub.vehicles.items())
+            if 1 <= v <= n and link.armed and v not in self.lost
         ]
 
     def close(self) -> None:

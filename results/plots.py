@@ -17,8 +17,8 @@ matplotlib in the same process (a GUI, another thread writing plots) are unaffec
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -90,6 +90,10 @@ class _Obstacle:
             np.ptp(self.pos_enu_m, axis=0).max() > STATIC_POS_TOL_M
             or np.ptp(self.yaw_rad) > STATIC_YAW_TOL_RAD
         )
+
+    def subset(self, keep: np.ndarray) -> _Obstacle:
+        """The same obstacle at the kept samples only."""
+        return replace(self, pos_enu_m=self.pos_enu_m[keep], yaw_rad=self.yaw_rad[keep])
 
     def footprint_enu_m(self, i: int) -> np.ndarray:
         """World x-y footprint polygon [H, 2] at time index ``i``."""
@@ -183,15 +187,28 @@ class _Run:
                     )
                 )
 
+        vel = vehicle_array("vel_enu_mps", (3,), float)
+        slot = vehicle_array("slot_enu_m", (3,), float)
+        # a sample with a non-finite time, position, velocity, slot or leader is
+        # skipped (the rest of the run is still drawn); estimates may be NaN
+        # where none arrived, which matplotlib leaves as gaps
+        keep = (
+            np.isfinite(t_s)
+            & np.isfinite(pos).all(axis=(1, 2))
+            & np.isfinite(vel).all(axis=(1, 2))
+            & np.isfinite(slot).all(axis=(1, 2))
+            & np.isfinite(leader).all(axis=1)
+        )
+        obstacles = [ob.subset(keep) for ob in obstacles]
         return _Run(
-            t_s=t_s,
-            pos_enu_m=pos,
-            vel_enu_mps=vehicle_array("vel_enu_mps", (3,), float),
-            slot_enu_m=vehicle_array("slot_enu_m", (3,), float),
-            leader_pos_enu_m=leader,
-            avoiding=vehicle_array("avoiding", (), bool),
-            dist_true_mps2=vehicle_array("dist_true_mps2", (3,), float),
-            dist_hat_mps2=vehicle_array("dist_hat_mps2", (3,), float),
+            t_s=t_s[keep],
+            pos_enu_m=pos[keep],
+            vel_enu_mps=vel[keep],
+            slot_enu_m=slot[keep],
+            leader_pos_enu_m=leader[keep],
+            avoiding=vehicle_array("avoiding", (), bool)[keep],
+            dist_true_mps2=vehicle_array("dist_true_mps2", (3,), float)[keep],
+            dist_hat_mps2=vehicle_array("dist_hat_mps2", (3,), float)[keep],
             vehicle_ids=vehicle_ids,
             formation_switch_times_s=get("formation_switch_times_s").astype(float).reshape(-1),
             safety_distance_m=float(get("safety_distance_m").reshape(-1)[0]),
@@ -787,33 +804,55 @@ def _plot_disturbance(run: _Run, path: Path, title: str) -> Path:
 # --------------------------------------------------------------------------- public
 
 
-def write_plots(traj: Mapping[str, np.ndarray], out_dir: Path, title: str = "") -> list[Path]:
-    """Write the six PNG plots of one run into ``out_dir`` and return their paths.
+def write_plots(
+    traj: Mapping[str, np.ndarray], out_dir: Path, title: str = ""
+) -> tuple[list[Path], dict[str, str]]:
+    """Write the six PNG plots of one run into ``out_dir``.
 
     ``traj`` is the contents of ``trajectory.npz`` (keys listed on :class:`_Run`);
     it is not modified. ``title`` (e.g. "scenario 1, proposed") prefixes every plot
-    title. The returned paths are in :data:`PLOT_FILE_NAMES` order.
+    title. Returns the paths written, in :data:`PLOT_FILE_NAMES` order, and the
+    plots that failed ({file name: why}): a plot that raises is left out and
+    named, the others are still drawn. Samples with non-finite values are
+    skipped. A trajectory that is not one (missing or misshaped arrays) raises.
     """
     run = _Run.from_mapping(traj)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     speed_mps = np.linalg.norm(run.vel_enu_mps, axis=-1)
     tracking_error_m = np.linalg.norm(run.pos_enu_m - run.slot_enu_m, axis=-1)
-    names = dict(zip(("top", "3d", "speed", "track", "sep", "dist"), PLOT_FILE_NAMES, strict=True))
-    return [
-        _plot_top_view(run, out_dir / names["top"], title),
-        _plot_view_3d(run, out_dir / names["3d"], title),
-        _plot_per_vehicle_series(
-            run, speed_mps, "speed |v| (m/s)", "vehicle speed", out_dir / names["speed"], title
+    top, v3d, speed, track, sep, dist = PLOT_FILE_NAMES
+    jobs: list[tuple[str, Callable[[Path], Path]]] = [
+        (top, lambda path: _plot_top_view(run, path, title)),
+        (v3d, lambda path: _plot_view_3d(run, path, title)),
+        (
+            speed,
+            lambda path: _plot_per_vehicle_series(
+                run, speed_mps, "speed |v| (m/s)", "vehicle speed", path, title
+            ),
         ),
-        _plot_per_vehicle_series(
-            run,
-            tracking_error_m,
-            "tracking error |p − slot| (m)",
-            "formation tracking error",
-            out_dir / names["track"],
-            title,
+        (
+            track,
+            lambda path: _plot_per_vehicle_series(
+                run,
+                tracking_error_m,
+                "tracking error |p − slot| (m)",
+                "formation tracking error",
+                path,
+                title,
+            ),
         ),
-        _plot_separation(run, out_dir / names["sep"], title),
-        _plot_disturbance(run, out_dir / names["dist"], title),
+        (sep, lambda path: _plot_separation(run, path, title)),
+        (dist, lambda path: _plot_disturbance(run, path, title)),
     ]
+    written: list[Path] = []
+    failed: dict[str, str] = {}
+    for name, draw in jobs:
+        if len(run.t_s) == 0:
+            failed[name] = "no finite samples to draw"
+            continue
+        try:
+            written.append(draw(out_dir / name))
+        except Exception as exc:  # one figure's failure must not lose the others
+            failed[name] = f"{type(exc).__name__}: {exc}"
+    return written, failed

@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+import sys
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -48,12 +49,22 @@ def write_outputs(
     traj: Mapping[str, np.ndarray],
     metrics: dict[str, Any],
     plots: bool = True,
-) -> None:
-    """The files of one run: metrics.json, trajectory.npz, PNG plots, report.md."""
+    log: Callable[[str], None] = lambda line: print(line, file=sys.stderr, flush=True),
+) -> dict[str, str]:
+    """The files of one run: trajectory.npz and metrics.json first (the results
+    themselves), then the PNG plots and report.md. A plot or the report that
+    fails is named through `log` and returned ({file name: why}); it never
+    loses the files before it, and never the other plots."""
     out_dir.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(out_dir / "trajectory.npz", **traj)  # type: ignore[arg-type]
     (out_dir / "metrics.json").write_text(json.dumps(json_ready(metrics), indent=2) + "\n")
-    pngs = write_plots(traj, out_dir, title=f"{scn.name} ({method})") if plots else []
+    pngs: list[Path] = []
+    failed: dict[str, str] = {}
+    if plots:
+        try:
+            pngs, failed = write_plots(traj, out_dir, title=f"{scn.name} ({method})")
+        except Exception as exc:  # a trajectory the plots cannot read at all
+            failed["plots"] = f"{type(exc).__name__}: {exc}"
     paper = scn.paper_results.get(method, {})
     notes = [
         "Metric definitions: results/metrics.py (and README, 'Metrics').",
@@ -63,6 +74,13 @@ def write_outputs(
         notes.append(
             "Paper (Table 2/3): " + ", ".join(f"{k} = {v}" for k, v in sorted(paper.items()))
         )
-    write_report(
-        out_dir, scenario=scn.name, method=method, metrics=metrics, plots=pngs, notes=notes
-    )
+    notes += [f"Not drawn: {name} ({why})" for name, why in failed.items()]
+    try:
+        write_report(
+            out_dir, scenario=scn.name, method=method, metrics=metrics, plots=pngs, notes=notes
+        )
+    except Exception as exc:
+        failed["report.md"] = f"{type(exc).__name__}: {exc}"
+    for name, why in failed.items():
+        log(f"swarm-sitl: {out_dir / name} not written: {why} (the run's results are)")
+    return failed

@@ -9,6 +9,7 @@ message of float arrays.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -18,6 +19,7 @@ import viser.uplot as uplot
 
 from gcs.web.control import LABELS, WebCommand
 from gcs.web.scene import FleetScene, hex_colour
+from protocol.faults import InputFaults
 
 SAFETY_DISTANCE_M = 0.7
 X_SECONDS = {"x": uplot.Scale(time=False)}
@@ -124,11 +126,33 @@ def fleet_table_html(rows: Sequence[FleetRow], colours: np.ndarray) -> str:
     )
 
 
+MAX_STEP_S = 10.0
+"""The longest lockstep Step the panel takes."""
+
+
 def _sender(send: Callable[[WebCommand], None], cmd: WebCommand) -> Callable[[object], None]:
     def on_click(_event: object) -> None:
         send(cmd)
 
     return on_click
+
+
+def _vehicle_number(text: object) -> int:
+    """The vehicle a Land one request names; 0 (no such vehicle, which the
+    command reports in the panel) for anything that is not a number, as a
+    browser may send anything."""
+    try:
+        return int(str(text))
+    except ValueError:
+        return 0
+
+
+def _step_ticks(step_s: object, dt_s: float) -> int:
+    """Ticks of one Step press (a browser may send anything as the number)."""
+    value = float(str(step_s))
+    if not (math.isfinite(value) and dt_s <= value <= MAX_STEP_S):
+        raise ValueError(f"step {step_s!r} s outside {dt_s:g}..{MAX_STEP_S:g} s")
+    return max(1, round(value / dt_s))
 
 
 class LivePanel:
@@ -143,20 +167,29 @@ class LivePanel:
         lockstep: bool,
         send: Callable[[WebCommand], None],
         dt_s: float,
+        faults: InputFaults,
     ) -> None:
+        """Every callback runs inside `faults`' boundary: whatever a browser
+        sends, an exception is counted and logged and the view goes on."""
         gui = server.gui
         n = scene.n
+        guard = faults.guarded
         self.status = gui.add_markdown("**t = 0.0 s** · waiting for vehicles")
         self.feedback = gui.add_markdown("")
         with gui.add_folder("Commands"):
             for kind in ("arm_all", "takeoff", "start_formation", "switch_formation", "land_all"):
                 b = gui.add_button(LABELS[kind], color="red" if kind == "land_all" else None)
-                b.on_click(_sender(send, WebCommand(kind)))
+                b.on_click(guard(f"web {kind}", _sender(send, WebCommand(kind))))
                 if kind == "switch_formation":
                     self.switch_button = b
             self.land_vid = gui.add_dropdown("vehicle", [str(i) for i in range(1, n + 1)])
             land_one = gui.add_button(LABELS["land_one"])
-            land_one.on_click(lambda _e: send(WebCommand("land_one", int(self.land_vid.value))))
+            land_one.on_click(
+                guard(
+                    "web land_one",
+                    lambda _e: send(WebCommand("land_one", _vehicle_number(self.land_vid.value))),
+                )
+            )
         self.paused = False
         self.step_ticks = 0
         with gui.add_folder("Lockstep clock", visible=lockstep):
@@ -173,21 +206,21 @@ class LivePanel:
                 self.step_button.disabled = not self.paused
 
             def step(_e: object) -> None:
-                self.step_ticks += max(1, round(float(self.step_s.value) / dt_s))
+                self.step_ticks += _step_ticks(self.step_s.value, dt_s)
 
-            self.pause_button.on_click(toggle)
-            self.step_button.on_click(step)
+            self.pause_button.on_click(guard("web pause", toggle))
+            self.step_button.on_click(guard("web step", step))
         with gui.add_folder("View"):
             graph = gui.add_checkbox("communication graph", True)
-            graph.on_update(lambda _e: scene.set_graph_visible(graph.value))
+            graph.on_update(guard("web graph", lambda _e: scene.set_graph_visible(graph.value)))
             zones = gui.add_checkbox("avoidance / prohibited zones", False)
-            zones.on_update(lambda _e: scene.set_zones_visible(zones.value))
+            zones.on_update(guard("web zones", lambda _e: scene.set_zones_visible(zones.value)))
             follow = gui.add_checkbox("camera follows the leader", True)
 
             def set_follow(_e: object) -> None:
                 scene.follow = follow.value
 
-            follow.on_update(set_follow)
+            follow.on_update(guard("web follow", set_follow))
         with gui.add_folder("Fleet"):
             self.table = gui.add_html(fleet_table_html([], scene.colours))
         with gui.add_folder("Plots"):

@@ -34,7 +34,7 @@ import viser
 
 from gcs.commands import PendingCommand
 from gcs.mav_hub import HEARTBEAT_TIMEOUT_S
-from gcs.web.control import CommandQueue, execute, next_phase
+from gcs.web.control import LABELS, CommandQueue, execute, next_phase
 from gcs.web.panel import FleetRow, LivePanel, PlotHistory
 from gcs.web.scene import (
     FleetScene,
@@ -46,6 +46,7 @@ from gcs.web.scene import (
     separation_m,
 )
 from protocol import frames
+from protocol.faults import InputFaults
 from protocol.mavlink import decode_px4_custom_mode, mavlink2, mode_name
 from world.scenario import Scenario
 
@@ -111,8 +112,15 @@ class WebView:
         self.scene.centre_camera(np.asarray(scn.leader.at(0.0).pos_enu_m))
         self.probe = ObstacleProbe(self.scene.obstacles)
         self.commands = CommandQueue()
+        self.faults = InputFaults("gcs web", log, time.monotonic)
+        """Browser input and view updates dropped at the view's boundary."""
         self.panel = LivePanel(
-            self.server, self.scene, lockstep=lockstep, send=self.commands.put, dt_s=self.dt_s
+            self.server,
+            self.scene,
+            lockstep=lockstep,
+            send=self.commands.put,
+            dt_s=self.dt_s,
+            faults=self.faults,
         )
         self._step_lock = threading.Lock()
         nan = math.nan
@@ -177,7 +185,10 @@ class WebView:
         if now_s < self._next_round:
             return
         self._next_round = now_s + PERIOD_S
-        self.round(now_s)
+        try:
+            self.round(now_s)
+        except Exception as exc:  # a drawing fault must not end the mission
+            self.faults.failed("web update", exc)
 
     def between_ticks(self) -> None:
         self._run_commands()
@@ -197,7 +208,11 @@ class WebView:
 
     def _run_commands(self) -> None:
         for cmd in self.commands.take():
-            label, sent = execute(self.station, cmd, self.mission_time_s(), self.lockstep)
+            try:
+                label, sent = execute(self.station, cmd, self.mission_time_s(), self.lockstep)
+            except Exception as exc:  # the boundary: one command, never the station
+                self.faults.failed(f"web {cmd.kind}", exc)
+                label, sent = f"{LABELS.get(cmd.kind, cmd.kind)} failed: {exc}", []
             self.feedback = (label, sent)
             self.log(f"gcs: web: {label}")
 

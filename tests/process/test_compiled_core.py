@@ -1,6 +1,6 @@
 """The compiled flight core (setup.py: mypyc) against the pure one.
 
-A wheel built from this tree holds rotation, dynamics and control as compiled
+A wheel built from this tree holds every module of vehicle_sim/core as compiled
 extension modules, and a flight of paper-dynamic with them gives the same
 states, float for float, as the source tree's pure Python; with no working C
 compiler the same build succeeds and installs pure Python.
@@ -69,8 +69,9 @@ def _fly(path: Path, tmp: Path) -> list[str]:
 
 def test_compiled_flight_core_gives_the_pure_floats_bit_for_bit(tmp_path: Path) -> None:
     site = _wheel(tmp_path, dict(os.environ))
-    compiled = sorted(p.name.split(".")[0] for p in (site / "vehicle_sim").glob("*.so"))
-    assert compiled == ["control", "dynamics", "rotation"]
+    compiled = sorted(p.name.split(".")[0] for p in (site / "vehicle_sim" / "core").glob("*.so"))
+    core = sorted(p.stem for p in (ROOT / "vehicle_sim" / "core").glob("*.py") if p.stem != "__init__")
+    assert compiled == core and {"control", "dynamics", "rotation"} <= set(compiled)
     build, digest = _fly(site, tmp_path)
     pure_build, pure_digest = _fly(ROOT, tmp_path)
     assert (build, pure_build) == ("compiled", "pure Python")

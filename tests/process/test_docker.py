@@ -87,9 +87,8 @@ def test_the_image_holds_every_package_and_runs_the_cli() -> None:
     text = (ROOT / "docker" / "Dockerfile").read_text()
     import tomllib
 
-    packages = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"][
-        "packages"
-    ]
+    find = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
+    packages = [p.rstrip("*") for p in find["find"]["include"]]
     for top in {p.split(".")[0] for p in packages}:
         assert re.search(rf"^COPY {top} ", text, re.M), top
     assert re.search(r"^COPY pyproject.toml setup.py ", text, re.M)  # the build hook

@@ -17,9 +17,15 @@ import zenoh
 from sitl import ROOT
 
 from protocol import keys, payloads
+from protocol.faults import InputFaults
 from protocol.ports import PortPlan, free_port_offset
 from protocol.session import Mailbox, client_config, open_session, router_config
 from vehicle_sim.node.fleet_link import FleetLink
+
+
+def _faults() -> InputFaults:
+    return InputFaults("test", print, time.monotonic)
+
 
 SCENARIO = ROOT / "world" / "scenarios" / "paper-dynamic.toml"
 
@@ -91,10 +97,10 @@ def test_realtime_keys_refuse_garbage_and_keep_the_last_good_value(
 ) -> None:
     router, client = sessions
     fleet = "fleetlink"
-    fl = FleetLink(client, fleet, 1)
+    fl = FleetLink(client, fleet, 1, _faults())
     assert "tick" not in fl.mailbox.tags()  # real time: no clock ticks
     _put_until(
-        router, [(keys.scenario_config(fleet), _config())], lambda: fl.scenario is not None, fl
+        router, [(keys.scenario_config(fleet), _config())], lambda: fl.inbox.scenario is not None, fl
     )
     assert "vehicle/2" in fl.mailbox.tags()  # paper-dynamic: vehicle 1 hears vehicle 2
     time.sleep(0.3)  # the new subscription reaches the router
@@ -105,7 +111,7 @@ def test_realtime_keys_refuse_garbage_and_keep_the_last_good_value(
         (keys.leader_state(fleet), payloads.encode(good_leader)),
         (keys.vehicle_state(fleet, 2), payloads.encode(_state(2, 5))),
     ]
-    _put_until(router, good, lambda: fl.leader is not None and 2 in fl.latest_neighbour, fl)
+    _put_until(router, good, lambda: fl.inbox.leader is not None and 2 in fl.inbox.latest_neighbour, fl)
     enc = msgspec.msgpack.encode
     nan_leader = enc(
         {
@@ -127,15 +133,15 @@ def test_realtime_keys_refuse_garbage_and_keep_the_last_good_value(
     n = len(garbage)
     _until(
         lambda: (
-            fl.rejected["leader"] == n
-            and fl.rejected["proximity"] == n
-            and fl.rejected["vehicle/2"] == n + 1
+            fl.inbox.rejected["leader"] == n
+            and fl.inbox.rejected["proximity"] == n
+            and fl.inbox.rejected["vehicle/2"] == n + 1
         ),
         fl,
     )
-    assert fl.leader == good_leader
-    assert fl.latest_neighbour[2] == _state(2, 5)
-    assert fl.proximity is None
+    assert fl.inbox.leader == good_leader
+    assert fl.inbox.latest_neighbour[2] == _state(2, 5)
+    assert fl.inbox.proximity is None
 
 
 def test_lockstep_subscribes_to_the_clock_only(
@@ -143,13 +149,13 @@ def test_lockstep_subscribes_to_the_clock_only(
 ) -> None:
     """No real-time feeds; each ClockTick goes straight to `on_tick`."""
     router, client = sessions
-    fl = FleetLink(client, "fleetlock", 1, lockstep=True)
+    fl = FleetLink(client, "fleetlock", 1, _faults(), lockstep=True)
     got: list[bytes] = []
     fl.on_tick = got.append
     _put_until(
         router,
         [(keys.scenario_config("fleetlock"), _config())],
-        lambda: fl.scenario is not None,
+        lambda: fl.inbox.scenario is not None,
         fl,
     )
     assert sorted(fl.mailbox.tags()) == ["config", "mesh", "poses"]
@@ -157,7 +163,7 @@ def test_lockstep_subscribes_to_the_clock_only(
     router.put(keys.leader_state("fleetlock"), b"not for a lockstep vehicle")
     router.put(keys.clock_tick("fleetlock"), b"tick 0")
     _until(lambda: got == [b"tick 0"], fl)
-    assert fl.rejected == {} and fl.leader is None
+    assert fl.inbox.rejected == {} and fl.inbox.leader is None
     fl.close()
 
 
@@ -213,7 +219,7 @@ def test_the_world_may_arrive_in_any_order(
     scn = load_scenario(str(SCENARIO))
     names = tuple(o.name for o in scn.obstacles)
     assert len(names) >= 2
-    fl = FleetLink(client, fleet, 1)
+    fl = FleetLink(client, fleet, 1, _faults())
     meshes = [
         (
             keys.obstacle_mesh(fleet, o.name),
@@ -223,17 +229,17 @@ def test_the_world_may_arrive_in_any_order(
     ]
     poses = initial_poses(scn)  # as the ground station publishes them
     world = [*meshes, (keys.obstacle_poses(fleet), payloads.encode(poses))]
-    _put_until(router, world, lambda: len(fl.meshes) == len(names) and fl.poses is not None, fl)
-    assert fl.obstacles() == ()  # no scenario yet: it names no obstacle
-    assert not fl.ready()
+    _put_until(router, world, lambda: len(fl.inbox.meshes) == len(names) and fl.inbox.poses is not None, fl)
+    assert fl.inbox.obstacles() == ()  # no scenario yet: it names no obstacle
+    assert not fl.inbox.ready()
     config = payloads.ScenarioConfig(
         toml_text=SCENARIO.read_text(encoding="utf-8"), method="proposed", obstacle_names=names
     )
     _put_until(
         router,
         [(keys.scenario_config(fleet), payloads.encode(config))],
-        lambda: fl.scenario is not None,
+        lambda: fl.inbox.scenario is not None,
         fl,
     )
-    assert fl.ready()
-    assert tuple(o.name for o in fl.obstacles()) == names
+    assert fl.inbox.ready()
+    assert tuple(o.name for o in fl.inbox.obstacles()) == names

@@ -117,7 +117,8 @@ def check_pngs(paths: list[Path], out_dir: Path) -> None:
 def test_write_plots_writes_six_valid_pngs(tmp_path: Path) -> None:
     traj = make_trajectory()
     before = {k: v.copy() for k, v in traj.items()}
-    paths = write_plots(traj, tmp_path, title="synthetic, proposed")
+    paths, failed = write_plots(traj, tmp_path, title="synthetic, proposed")
+    assert failed == {}
     check_pngs(paths, tmp_path)
     for key, value in before.items():
         np.testing.assert_array_equal(traj[key], value, err_msg=f"{key} was modified")
@@ -129,14 +130,53 @@ def test_write_plots_writes_six_valid_pngs(tmp_path: Path) -> None:
 
 def test_write_plots_single_vehicle_without_obstacles(tmp_path: Path) -> None:
     traj = make_trajectory(n_samples=300, n_vehicles=1, n_obstacles=0)
-    check_pngs(write_plots(traj, tmp_path), tmp_path)
+    check_pngs(write_plots(traj, tmp_path)[0], tmp_path)
 
 
 def test_write_plots_accepts_run_without_obstacle_keys(tmp_path: Path) -> None:
     traj = make_trajectory(n_samples=200, n_vehicles=2, n_obstacles=0)
     for key in ("obstacle_pos_enu_m", "obstacle_yaw_rad", "obstacle_names"):
         del traj[key]
-    check_pngs(write_plots(traj, tmp_path), tmp_path)
+    check_pngs(write_plots(traj, tmp_path)[0], tmp_path)
+
+
+def test_write_plots_skips_non_finite_samples(tmp_path: Path) -> None:
+    """Finding 2 of issue 14: NaN and inf positions made matplotlib raise
+    'Axis limits cannot be NaN or Inf' and the run ended without plots."""
+    traj = make_trajectory(n_samples=300)
+    rng = np.random.default_rng(1)
+    for key in ("pos_enu_m", "vel_enu_mps"):
+        arr = traj[key]
+        rows = rng.choice(len(arr), 40, replace=False)
+        arr[rows, 0, rng.integers(0, 3, 40)] = rng.choice([np.nan, np.inf, -np.inf], 40)
+    paths, failed = write_plots(traj, tmp_path)
+    assert failed == {}
+    check_pngs(paths, tmp_path)
+
+
+def test_a_failing_plot_is_named_and_the_others_are_drawn(tmp_path: Path) -> None:
+    traj = make_trajectory(n_samples=100)
+    traj["obstacle_0_faces"] = traj["obstacle_0_faces"] + 1000  # the 3D view cannot draw it
+    paths, failed = write_plots(traj, tmp_path)
+    assert list(failed) == ["view_3d.png"] and "IndexError" in failed["view_3d.png"]
+    assert [p.name for p in paths] == [n for n in PLOT_FILE_NAMES if n != "view_3d.png"]
+
+
+def test_the_writer_keeps_the_results_when_the_plots_fail(tmp_path: Path) -> None:
+    import json
+
+    from results.writer import write_outputs
+    from world.scenario import load_scenario
+
+    scn = load_scenario("paper-dynamic")
+    traj = make_trajectory(n_samples=100)
+    traj["slot_enu_m"] = traj["slot_enu_m"][:, :2]  # the plots refuse this trajectory
+    lines: list[str] = []
+    failed = write_outputs(tmp_path, scn, "proposed", traj, {"x_m": 1.0}, log=lines.append)
+    assert "plots" in failed and any("not written" in line for line in lines)
+    assert json.loads((tmp_path / "metrics.json").read_text()) == {"x_m": 1.0}
+    assert (tmp_path / "trajectory.npz").stat().st_size > 0
+    assert "Not drawn: plots" in (tmp_path / "report.md").read_text()
 
 
 def test_write_plots_rejects_misshaped_arrays(tmp_path: Path) -> None:

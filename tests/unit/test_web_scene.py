@@ -322,3 +322,30 @@ def z_names(run: Path) -> list[str]:
     return [o.name for o in rec.obstacles]
 
 
+
+
+def test_browser_input_is_read_leniently_and_bounded() -> None:
+    from gcs.web.panel import MAX_STEP_S, _step_ticks, _vehicle_number
+
+    assert _vehicle_number("3") == 3
+    for bad in ("", "x", "1e999", None, "3.5"):
+        assert _vehicle_number(bad) == 0  # Land one reports "no vehicle 0"
+    assert _step_ticks("0.1", 0.01) == 10 and _step_ticks(0.01, 0.01) == 1
+    for bad in ("nan", "inf", "-1", str(MAX_STEP_S * 2), "abc", 0.0):
+        with pytest.raises(ValueError):
+            _step_ticks(bad, 0.01)
+
+
+def test_a_guarded_callback_counts_its_failure_and_returns() -> None:
+    from protocol.faults import InputFaults
+
+    lines: list[str] = []
+    faults = InputFaults("gcs web", lines.append, lambda: 0.0)
+
+    def boom(_event: object) -> None:
+        raise OverflowError("cannot convert float infinity to integer")
+
+    assert faults.guarded("web step", boom)(object()) is None
+    assert faults.guarded("web ok", lambda x: x + 1)(1) == 2
+    assert faults.as_dict() == {"web step: OverflowError": 1}
+    assert "infinity" in lines[0]

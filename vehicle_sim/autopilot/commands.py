@@ -20,7 +20,7 @@ COMMAND_INT x, y are degE7 in the global frames and z is a float):
 | DO_SET_MODE (176) | p1 base mode with CUSTOM_MODE_ENABLED, p2 PX4 main mode, p3 sub mode |
 | MISSION_START (300) | formation flight (presented as PX4 Mission) |
 | DO_REPOSITION (192) | Hold at x/y/z (lat, lon, alt; NaN or INT32_MAX: keep), p4 yaw deg (NaN: keep) |
-| SET_MESSAGE_INTERVAL (511) | p1 message id, p2 interval us (-1 off, 0 default) |
+| SET_MESSAGE_INTERVAL (511) | p1 message id, p2 interval us (-1 off, 0 default, at most 60 s); HEARTBEAT stays at 1 Hz (DENIED) |
 | REQUEST_MESSAGE (512) | p1 message id: sent once |
 | REQUEST_AUTOPILOT_CAPABILITIES (520) | AUTOPILOT_VERSION once |
 | GET_HOME_POSITION (410) | HOME_POSITION once |
@@ -81,6 +81,9 @@ m = mavlink2
 
 FORCE_MAGIC = 21196
 """COMPONENT_ARM_DISARM param2 that forces arming/disarming (PX4: kill in the air)."""
+MAX_INTERVAL_US = 60e6
+"""SET_MESSAGE_INTERVAL: longer intervals than a minute are refused (DENIED);
+-1 disables a stream instead."""
 RETRY_WINDOW_S = 3.0
 """How long a command's result is kept for its retries (MAVSDK gives up after ~2 s)."""
 
@@ -280,8 +283,11 @@ def _set_interval(c: CommandIn, v: VehicleView) -> Outcome:
     if isinstance(name, int):
         return _same(v, name)
     us = c.params[1]
-    if not (math.isfinite(us) and us >= -1.0):
+    if not (math.isfinite(us) and us >= -1.0) or us > MAX_INTERVAL_US:
         return _same(v, m.MAV_RESULT_DENIED)
+    if name == "HEARTBEAT" and us != 0.0:
+        # a peer times a vehicle out after 3 s without one: the rate is not a peer's to change
+        return _same(v, m.MAV_RESULT_DENIED, rejection("Interval", "HEARTBEAT stays at 1 Hz"))
     return Outcome(v.ap, m.MAV_RESULT_ACCEPTED, (), (name, us))
 
 

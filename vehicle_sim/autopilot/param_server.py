@@ -70,22 +70,29 @@ class ParamServer:
 
     def handle(
         self, msg: Any, kind: str, scenario: Scenario | None, send: Callable[[Any], None]
-    ) -> None:
-        """Answer one PARAM_REQUEST_LIST, PARAM_REQUEST_READ or PARAM_SET."""
+    ) -> str | None:
+        """Answer one PARAM_REQUEST_LIST, PARAM_REQUEST_READ or PARAM_SET.
+
+        Returns why the request was refused (a parameter id that is not 1..16
+        printable ASCII characters: refused like an unknown one, no answer), or
+        None."""
         if kind == "PARAM_REQUEST_LIST":
             for i in range(len(NAMES)):
                 send(self.value_message(i, scenario))
-            return
-        name = param_id_str(msg.param_id) if kind == "PARAM_SET" or msg.param_index < 0 else None
+            return None
+        by_name = kind == "PARAM_SET" or msg.param_index < 0
+        name = _param_name(msg.param_id) if by_name else None
+        if by_name and name is None:
+            return "param_id not 1..16 printable ASCII characters"
         if kind == "PARAM_REQUEST_READ":
             index = (
                 msg.param_index if name is None else (NAMES.index(name) if name in NAMES else -1)
             )
             if 0 <= index < len(NAMES):
                 send(self.value_message(index, scenario))
-            return
+            return None
         if name not in NAMES:
-            return  # unknown: no PARAM_VALUE, the sender times out (devguide)
+            return None  # unknown: no PARAM_VALUE, the sender times out (devguide)
         try:
             value = float(param_decode(param_value_bytes(msg), m.MAV_PARAM_TYPE_REAL32))
             parameters.set_value(self.tunables(scenario), name, value)
@@ -97,3 +104,13 @@ class ParamServer:
             self.version += 1
         # echo the value now in force: the new one, or the current one on a refusal
         send(self.value_message(NAMES.index(name), scenario))
+        return None
+
+
+def _param_name(raw: Any) -> str | None:
+    """A received parameter id, or None when it is not a valid one (pymavlink
+    hands over char arrays decoded with replacement characters)."""
+    try:
+        return param_id_str(raw)
+    except ValueError:
+        return None

@@ -34,6 +34,7 @@ from vehicle_sim.autopilot.modes import Mode
 from vehicle_sim.formation.law import AgentState, LeaderState
 
 if TYPE_CHECKING:
+    from protocol.faults import InputFaults
     from vehicle_sim.autopilot import parameters
     from vehicle_sim.autopilot.modes import AutopilotState
     from vehicle_sim.core.params import VehicleParams
@@ -69,6 +70,7 @@ class ClockLoops:
     if TYPE_CHECKING:  # provided by VehicleProcess
         vid: int
         params: VehicleParams
+        faults: InputFaults
         clock: Callable[[], float]
         ap: AutopilotState
         state: OnboardState
@@ -127,10 +129,13 @@ class ClockLoops:
                 if fl.on_tick is None:  # stopping: the links are about to close
                     return
                 if tick is None:
-                    fl.rejected["tick"] += 1
+                    fl.inbox.rejected["tick"] += 1
                     return
-                fl.ticks.append(tick)
-                self._run_due_ticks(fl)
+                fl.inbox.ticks.append(tick)
+                try:
+                    self._run_due_ticks(fl)
+                except Exception as exc:  # on zenoh's thread: say so, never vanish
+                    self.faults.failed("ClockTick", exc)
 
         with lock:
             self.publish_state()
@@ -163,8 +168,8 @@ class ClockLoops:
     def _run_due_ticks(self, fl: FleetLink) -> None:
         """Step every tick that is due, in order (the caller holds the lock)."""
         while True:
-            tick_msg = next((t for t in fl.ticks if t.tick == self.tick), None)
-            fl.ticks = [t for t in fl.ticks if t.tick > self.tick]
+            tick_msg = next((t for t in fl.inbox.ticks if t.tick == self.tick), None)
+            fl.inbox.ticks = [t for t in fl.inbox.ticks if t.tick > self.tick]
             if tick_msg is None:
                 return
             self.handle_mavlink()  # commands sent before this tick apply to it
@@ -224,7 +229,7 @@ class ClockLoops:
     def _in_mission(self) -> bool:
         """Armed, with a mission clock, and within the scenario's duration."""
         fl = self.fleet_link
-        scn = fl.scenario if fl is not None else None
+        scn = fl.inbox.scenario if fl is not None else None
         return (
             self.ap.armed
             and scn is not None
@@ -256,7 +261,7 @@ class ClockLoops:
     def _realtime_inputs(self, fl: FleetLink) -> FormationInputs | None:
         """The latest leader, neighbour and proximity data, brought to the
         estimated mission time (each message is a linear motion sample)."""
-        for arrived_mono_s, ls in fl.leader_arrivals:
+        for arrived_mono_s, ls in fl.inbox.leader_arrivals:
             self.last_leader_arrival_s = self.t_s
             if ls.t_s < self.last_leader_mission_t_s - 1.0:
                 self.mission_offset_s = None  # a new mission clock (a restarted station)
@@ -267,11 +272,11 @@ class ClockLoops:
                 self.mission_offset_s = cand
             if ls.sent_mono_s > 0.0:  # zenoh transport latency (same host, same clock)
                 self.leader_latency_ms.append((arrived_mono_s - ls.sent_mono_s) * 1000.0)
-        fl.leader_arrivals.clear()
-        if fl.leader is None:
+        fl.inbox.leader_arrivals.clear()
+        if fl.inbox.leader is None:
             return None  # no leader yet: the autopilot holds
         t = self.world_t_s
-        ls = fl.leader
+        ls = fl.inbox.leader
         d = t - ls.t_s
         # unrolled (every tick): p + v d + a d^2 / 2 and v + a d per axis
         (px, py, pz), (vx, vy, vz) = ls.pos_enu_m, ls.vel_enu_mps
@@ -285,12 +290,12 @@ class ClockLoops:
             (vx + ax * d, vy + ay * d, vz + az * d),
             ls.acc_enu_mps2,
         )
-        if self._others[0] is not fl.proximity:  # once per proximity message
-            got = sorted(fl.proximity.positions) if fl.proximity is not None else []
-            self._others = (fl.proximity, [pos for vid, pos in got if vid != self.vid])
+        if self._others[0] is not fl.inbox.proximity:  # once per proximity message
+            got = sorted(fl.inbox.proximity.positions) if fl.inbox.proximity is not None else []
+            self._others = (fl.inbox.proximity, [pos for vid, pos in got if vid != self.vid])
         agents = {}
         timeout_s = self.tunables().autopilot.neighbour_timeout_s
-        for j, st in fl.latest_neighbour.items():
+        for j, st in fl.inbox.latest_neighbour.items():
             dj = t - st.t_s
             if dj > timeout_s:
                 continue  # a lost neighbour leaves the consensus term

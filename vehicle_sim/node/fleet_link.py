@@ -13,25 +13,23 @@ would be one more delivery per tick through the router for nothing. The
 ClockTick itself is handed to the owner's `on_tick` on zenoh's thread, as it
 arrives, rather than through the mailbox (vehicle_sim.node.clocks).
 
-Every payload is decoded by protocol.payloads; anything malformed is counted
+What arrives is taken in by the pure `FleetInbox` (vehicle_sim.node.inbox):
+every payload is decoded by protocol.payloads, anything malformed is counted
 per key and dropped, and the last good value is kept.
 """
 
 from __future__ import annotations
 
 import contextlib
-from collections import defaultdict
 from collections.abc import Callable
-from pathlib import Path
 
-import numpy as np
 import zenoh
 
 from protocol import keys, payloads
+from protocol.faults import InputFaults
 from protocol.impair import Impairment
 from protocol.session import Mailbox
-from world.obstacles import Obstacle, ObstacleMotion
-from world.scenario import Scenario, ScenarioError, load_scenario_text
+from vehicle_sim.node.inbox import FleetInbox
 
 
 class FleetLink:
@@ -40,6 +38,7 @@ class FleetLink:
         session: zenoh.Session,
         fleet: str,
         vid: int,
+        faults: InputFaults,
         impairment: Impairment | None = None,
         lockstep: bool = False,
     ) -> None:
@@ -47,24 +46,7 @@ class FleetLink:
         clean). `lockstep`: the clock ticks instead of the real-time feeds."""
         self.session, self.fleet, self.vid = session, fleet, vid
         self.lockstep = lockstep
-        self.rejected: dict[str, int] = defaultdict(int)
-        self.scenario: Scenario | None = None
-        self.method = "proposed"
-        self.obstacle_names: tuple[str, ...] = ()
-        self.meshes: dict[str, payloads.ObstacleMesh] = {}
-        self.poses: payloads.ObstaclePoses | None = None
-        self._obstacles: tuple[Obstacle, ...] | None = None
-        self.leader: payloads.LeaderState | None = None
-        self.leader_arrivals: list[tuple[float, payloads.LeaderState]] = []
-        """Leader messages since the owner last cleared the list (latency, clock)."""
-        self.proximity: payloads.Proximity | None = None
-        self.latest_neighbour: dict[int, payloads.VehicleState] = {}
-        self.ticks: list[payloads.ClockTick] = []
-        self._last_config: bytes | None = None
-        """The last accepted scenario config, as received."""
-        self._last_poses: bytes | None = None
-        self._mesh_bytes: dict[str, bytes] = {}
-        """The last accepted poses and each obstacle's mesh, as received."""
+        self.inbox = FleetInbox(fleet, vid, faults, lockstep)
         # real time: the owner polls once a tick and never waits on the mailbox
         self.mailbox = Mailbox(session, impairment, wake_pipe=lockstep)
         clock_keys = (
@@ -111,74 +93,12 @@ class FleetLink:
 
     def poll(self) -> None:
         """Take in everything that arrived since the last call (non-blocking)."""
-        for tag, arrived_mono_s, data in self.mailbox.drain():
-            try:
-                self._take(tag, arrived_mono_s, data)
-            except payloads.PayloadError:
-                self.rejected[tag] += 1
+        self.inbox.take_all(self.mailbox.drain())
+        wanted = self.inbox.wanted_neighbours()
+        if wanted != self._neighbours:
+            self._subscribe_neighbours(wanted)
 
-    def _take(self, tag: str, arrived_mono_s: float, data: bytes) -> None:
-        # the ground station republishes the world while it waits for the fleet:
-        # the same scenario, mesh or poses again change nothing, and re-parsing
-        # the scenario (about 5 ms for 24 vehicles) or decoding a mesh again in
-        # every vehicle at once would stall the whole fleet's clocks, so a
-        # repeat is recognised by its bytes before anything is decoded
-        if tag == "config" and data == self._last_config:
-            return
-        if tag == "poses" and data == self._last_poses:
-            return
-        if tag == "mesh" and data in self._mesh_bytes.values():
-            return
-        if tag == "leader":
-            ls = payloads.decode(data, payloads.LeaderState)
-            self.leader = ls
-            self.leader_arrivals.append((arrived_mono_s, ls))
-        elif tag == "proximity":
-            self.proximity = payloads.decode(data, payloads.Proximity)
-        elif tag.startswith("vehicle/"):
-            j = int(tag.removeprefix("vehicle/"))
-            st = payloads.decode(data, payloads.VehicleState)
-            if st.vid != j:
-                self.rejected[tag] += 1
-                return
-            self.latest_neighbour[j] = st
-        elif tag == "config":
-            cfg = payloads.decode(data, payloads.ScenarioConfig)
-            try:
-                scn = load_scenario_text(
-                    cfg.toml_text, Path(f"<zenoh {self.fleet} config>"), with_obstacles=False
-                )
-            except ScenarioError:
-                self.rejected[tag] += 1
-                return
-            if scn.n_vehicles < self.vid:
-                self.rejected[tag] += 1
-                return
-            self.scenario, self.method = scn, cfg.method
-            if cfg.obstacle_names != self.obstacle_names:
-                # obstacles built before (meshes and poses may come first) were
-                # filtered by the old names
-                self.obstacle_names = cfg.obstacle_names
-                self._obstacles = None
-            self._last_config = data
-            self._subscribe_neighbours(scn)
-        elif tag == "mesh":
-            mesh = payloads.decode(data, payloads.ObstacleMesh)
-            self._mesh_bytes[mesh.name] = data
-            if self.meshes.get(mesh.name) != mesh:
-                self.meshes[mesh.name] = mesh
-                self._obstacles = None
-        elif tag == "poses":
-            poses = payloads.decode(data, payloads.ObstaclePoses)
-            self._last_poses = data
-            if poses != self.poses:
-                self.poses = poses
-                self._obstacles = None
-
-    def _subscribe_neighbours(self, scn: Scenario) -> None:
-        if self.lockstep:
-            return  # the ClockTick carries them
-        wanted = {j + 1 for j, _ in scn.topology.in_neighbours(self.vid - 1)}
+    def _subscribe_neighbours(self, wanted: set[int]) -> None:
         for j in self._neighbours - wanted:
             self.mailbox.unsubscribe(f"vehicle/{j}")
         for j in sorted(wanted - self._neighbours):
@@ -186,38 +106,6 @@ class FleetLink:
                 f"vehicle/{j}", keys.vehicle_state(self.fleet, j), polled=True
             )  # samples, like the proximity feed
         self._neighbours = wanted
-
-    def ready(self) -> bool:
-        """Scenario and every obstacle it names (mesh and motion) received."""
-        if self.scenario is None:
-            return False
-        poses = {p.name for p in self.poses.poses} if self.poses is not None else set()
-        return all(n in self.meshes and n in poses for n in self.obstacle_names) and len(
-            self.obstacles()
-        ) == len(self.obstacle_names)
-
-    def obstacles(self) -> tuple[Obstacle, ...]:
-        """The obstacles as the core needs them, rebuilt when new data arrived."""
-        if self._obstacles is None:
-            built = []
-            poses = {p.name: p for p in self.poses.poses} if self.poses is not None else {}
-            for name, mesh in sorted(self.meshes.items()):
-                pose = poses.get(name)
-                if pose is None:
-                    continue
-                vertices, faces = mesh.arrays()
-                motion = ObstacleMotion(
-                    pose.pos_enu_m, pose.vel_enu_mps, pose.yaw_rad, pose.yaw_rate_radps
-                )
-                try:
-                    built.append(Obstacle(name, np.asarray(vertices), np.asarray(faces), motion))
-                except ValueError:
-                    self.rejected[f"mesh/{name}"] += 1
-            order = list(self.obstacle_names)  # the scenario file's order
-            built = [o for o in built if o.name in order]
-            built.sort(key=lambda o: order.index(o.name))
-            self._obstacles = tuple(built)
-        return self._obstacles
 
     # --- publishing ----------------------------------------------------------
     def publish_state(self, st: payloads.VehicleState) -> None:

@@ -40,6 +40,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from protocol import frames, payloads
+from protocol.faults import InputFaults
 from protocol.impair import Impairment
 from protocol.mavlink import (
     AUTOPILOT_COMPID,
@@ -116,6 +117,8 @@ class VehicleProcess(ClockLoops):
         self.battery = battery.initial_battery(battery.BatteryParams())  # full; cells as default
         self.battery_level = "ok"
         self.tick = 0
+        self.faults = InputFaults(f"vehicle {self.vid}", _print, self.clock)
+        """MAVLink and zenoh input dropped at this vehicle's boundaries."""
         self.impairments = [
             self._impairment(0) if self.fleet is not None else None,
             self._impairment(1),
@@ -189,7 +192,12 @@ class VehicleProcess(ClockLoops):
                 should_stop=self.should_stop,
             )
             self.fleet_link = FleetLink(
-                self.session, self.fleet, self.vid, self.impairments[0], lockstep=self.lockstep
+                self.session,
+                self.fleet,
+                self.vid,
+                self.faults,
+                self.impairments[0],
+                lockstep=self.lockstep,
             )
 
     def _impairment(self, stream: int) -> Impairment | None:
@@ -268,22 +276,37 @@ class VehicleProcess(ClockLoops):
         for index, link in enumerate(self.links):
             if link.fileno() not in ready and not link.holds_delayed:
                 continue
-            for msg, _ in link.receive():
+            for msg, addr in link.receive():
                 self.client_heard[index] = True
-                if not self._for_me(msg):
-                    self.ignored_other_target += 1
-                    continue
-                kind = msg.get_type()
-                if kind in ("COMMAND_LONG", "COMMAND_INT"):
-                    self._command(link, index, msg, kind)
-                elif kind == "SET_POSITION_TARGET_LOCAL_NED":
-                    self._setpoint(msg)
-                elif kind in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
-                    self._param(link, msg, kind)
+                try:
+                    if not self._for_me(msg):
+                        self.ignored_other_target += 1
+                        continue
+                    self._take_mavlink(link, index, msg)
+                except Exception as exc:  # the boundary: one message, never the vehicle
+                    self._input_fault(msg, exc, addr)
+
+    def _take_mavlink(self, link: UdpMavLink, index: int, msg: Any) -> None:
+        kind = msg.get_type()
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            self._command(link, index, msg, kind)
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+            self._setpoint(msg)
+        elif kind in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
+            self._param(link, msg, kind)
+
+    def _input_fault(self, msg: Any, exc: Exception, addr: tuple[str, int]) -> None:
+        """A message whose handling raised: counted, logged once per kind and
+        period, reported in a STATUSTEXT when logged; the vehicle flies on."""
+        kind = msg.get_type()
+        sender = f"{msg.get_srcSystem()}/{msg.get_srcComponent()} at {addr[0]}:{addr[1]}"
+        if self.faults.failed(kind, exc, sender):
+            text = f"Input dropped: {kind} ({type(exc).__name__})"
+            self.announce(events.Event(events.Severity.WARNING, text[: events.STATUSTEXT_MAX]))
 
     def _formation_ready(self) -> bool:
         fl = self.fleet_link
-        return fl is not None and fl.ready()
+        return fl is not None and fl.inbox.ready()
 
     def _command(self, link: UdpMavLink, index: int, msg: Any, kind: str) -> None:
         """One command: execute it (or recognise a retry), then exactly one
@@ -345,11 +368,15 @@ class VehicleProcess(ClockLoops):
     def tunables(self) -> parameters.Tunables:
         """Scenario (or default) values with this vehicle's parameter sets on top."""
         fl = self.fleet_link
-        return self.param_server.tunables(fl.scenario if fl is not None else None)
+        return self.param_server.tunables(fl.inbox.scenario if fl is not None else None)
 
     def _param(self, link: UdpMavLink, msg: Any, kind: str) -> None:
         fl = self.fleet_link
-        self.param_server.handle(msg, kind, fl.scenario if fl is not None else None, link.send)
+        refused = self.param_server.handle(
+            msg, kind, fl.inbox.scenario if fl is not None else None, link.send
+        )
+        if refused is not None:
+            self.faults.refuse(kind, refused, f"{msg.get_srcSystem()}/{msg.get_srcComponent()}")
 
     def _setpoint(self, msg: Any) -> None:
         sp, why = mav_commands.decode_setpoint(msg, self.t_s)
@@ -371,9 +398,9 @@ class VehicleProcess(ClockLoops):
     ) -> FormationInputs | None:
         """`others`: the other vehicles' positions, in vehicle id order."""
         fl = self.fleet_link
-        if fl is None or fl.scenario is None:
+        if fl is None or fl.inbox.scenario is None:
             return None
-        scn = fl.scenario
+        scn = fl.inbox.scenario
         offsets = scn.schedule.offsets_at(self.world_t_s)
         i = self.vid - 1
         if self._in_nbrs[0] is not scn:  # the topology's row, once per scenario
@@ -396,11 +423,11 @@ class VehicleProcess(ClockLoops):
         tun = self.tunables()  # refreshes the parameter version
         key: tuple[object, ...] = (
             self.param_server.version,
-            fl.method if fl is not None else None,
+            fl.inbox.method if fl is not None else None,
         )
         if self._config_key != key:
-            if fl is not None and fl.scenario is not None:
-                cfg = onboard_config(fl.scenario, fl.method)
+            if fl is not None and fl.inbox.scenario is not None:
+                cfg = onboard_config(fl.inbox.scenario, fl.inbox.method)
                 if self.param_server.sets:
                     cfg = OnboardConfig(tun.vehicle, tun.formation, cfg.method, cfg.disturbance)
             else:
@@ -417,7 +444,7 @@ class VehicleProcess(ClockLoops):
     def step(self, inputs: FormationInputs | None) -> None:
         """One control tick from t_s to t_s + dt."""
         fl = self.fleet_link
-        obstacles = fl.obstacles() if fl is not None else ()
+        obstacles = fl.inbox.obstacles() if fl is not None else ()
         ap_before, landed_before = self.ap, self.state.vehicle.body.landed
         self.state, self.ap, info = vehicle_tick(
             self.state,
@@ -587,17 +614,21 @@ def run_vehicle_cli(
             proc.run_realtime(speed, lambda: stop["flag"])
     finally:
         proc.close()
-        rejected = dict(proc.fleet_link.rejected) if proc.fleet_link else {}
+        rejected = dict(proc.fleet_link.inbox.rejected) if proc.fleet_link else {}
         print(
             f"vehicle {vid}: stopped at t = {proc.t_s:.2f} s (worst clock lag "
             f"{proc.max_lag_s * 1000.0:.0f} ms at t = {proc.max_lag_at_s:.2f} s); "
             f"rejected payloads {rejected}; ignored MAVLink for "
-            f"other systems {proc.ignored_other_target}"
+            f"other systems {proc.ignored_other_target}; dropped input {proc.faults.as_dict()}"
             + (f"; signing rejections {proc.signing_rejections()}" if signing_key else "")
             + _impairment_summary(proc.impairments),
             flush=True,
         )
     return 0
+
+
+def _print(line: str) -> None:
+    print(line, flush=True)
 
 
 def _impairment_summary(impairments: list[Impairment | None]) -> str:
