@@ -29,6 +29,10 @@ R = TypeVar("R")
 LOG_PERIOD_S = 10.0
 """A (kind, reason) is logged at most once per this many seconds (its count
 keeps growing in between and is shown in the next line)."""
+LINES_PER_PERIOD = 10
+"""At most this many drop lines per boundary and period: hostile input of many
+kinds must not turn into a flood of log lines (a log nobody reads fast enough
+blocks the process that writes it)."""
 DETAIL_MAX = 120
 """Characters of an exception's text kept in a log line."""
 
@@ -47,20 +51,30 @@ class InputFaults:
     log: Callable[[str], None]
     clock: Callable[[], float]
     log_period_s: float = LOG_PERIOD_S
+    lines_per_period: int = LINES_PER_PERIOD
     counts: Counter[tuple[str, str]] = field(default_factory=Counter)
     _logged_s: dict[tuple[str, str], float] = field(default_factory=dict)
+    _period_start_s: float = -math.inf
+    _lines: int = 0
+    _unlogged: Counter[str] = field(default_factory=Counter)
 
     def refuse(self, kind: str, reason: str, sender: object = None, detail: str = "") -> bool:
         """Count one refused input; log it unless its (kind, reason) was logged
-        within `log_period_s`. Returns whether it was logged (a vehicle then
-        also sends a STATUSTEXT)."""
+        within `log_period_s` or this period's `lines_per_period` are used up
+        (a flood of many kinds then gets one summary line per period instead).
+        Returns whether it was logged (a vehicle then also sends a STATUSTEXT)."""
         key = (kind, reason)
         self.counts[key] += 1
         now = self.clock()
-        last = self._logged_s.get(key, -math.inf)
-        if now - last < self.log_period_s:
+        if now - self._period_start_s >= self.log_period_s:
+            self._new_period(now)
+        if now - self._logged_s.get(key, -math.inf) < self.log_period_s:
+            return False
+        if self._lines >= self.lines_per_period:
+            self._unlogged[kind] += 1
             return False
         self._logged_s[key] = now
+        self._lines += 1
         source = f" from {sender}" if sender is not None else ""
         what = f": {detail[:DETAIL_MAX]}" if detail else ""
         self.log(
@@ -68,6 +82,17 @@ class InputFaults:
             f"{self.counts[key]} so far of this kind"
         )
         return True
+
+    def _new_period(self, now: float) -> None:
+        if self._unlogged:
+            kinds = ", ".join(k for k, _ in self._unlogged.most_common(5))
+            more = len(self._unlogged) - 5
+            self.log(
+                f"{self.where}: {sum(self._unlogged.values())} more input drops not logged "
+                f"in {self.log_period_s:g} s ({kinds}{f' and {more} kinds more' if more > 0 else ''})"
+            )
+            self._unlogged.clear()
+        self._period_start_s, self._lines = now, 0
 
     def failed(self, kind: str, exc: BaseException, sender: object = None) -> bool:
         """Count one input whose handling raised `exc` (see `refuse`)."""

@@ -266,17 +266,24 @@ def _realtime_mission(
     out = tmp_path / name
     launch = start_launch(scn_path, out, "--port-offset", str(offset), "--no-web")
     lines: list[str] = []
-    try:
+    started = threading.Event()
+
+    def read() -> None:  # the output is read all along, as a terminal would
         assert launch.stdout is not None
         for line in launch.stdout:
             lines.append(line)
             if "armed in formation mode" in line:
-                break
+                started.set()
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        assert started.wait(180), "".join(lines)[-3000:]
         if frames is not None:
             sent_s = _send(frames, [(plan.host, plan.gcs_port)], N_FRAMES / 22.0)
             lines.append(f"fuzz: {len(frames)} frames in {sent_s:.1f} s\n")
-        rest, _ = launch.communicate(timeout=300)
-        lines.append(rest)
+        launch.wait(timeout=300)
+        reader.join(timeout=10)
     finally:
         if launch.poll() is None:
             launch.terminate()

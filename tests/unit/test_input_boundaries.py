@@ -329,6 +329,19 @@ def test_input_faults_are_counted_and_logged_once_per_period() -> None:
     assert f.total == 9
 
 
+def test_a_flood_of_many_kinds_is_summarised_not_logged_line_by_line() -> None:
+    now = [0.0]
+    lines: list[str] = []
+    f = InputFaults("gcs", lines.append, lambda: now[0], log_period_s=10.0, lines_per_period=3)
+    for k in range(50):
+        f.refuse(f"KIND_{k}", "bad")
+    assert len(lines) == 3 and f.total == 50
+    now[0] = 10.0
+    f.refuse("KIND_0", "bad")  # a new period: the summary, then this one's line
+    assert "47 more input drops not logged" in lines[3] and "KIND_3" in lines[3]
+    assert len(lines) == 5
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 def test_recorder_arrays_stay_finite_after_hostile_telemetry(seed: int) -> None:
     """The stream of finding 2 at the function level: hostile telemetry mixed
