@@ -62,7 +62,7 @@ def test_formation_start_arms_again_a_vehicle_that_disarmed_while_waiting(
                 gs.command_all(m.MAV_CMD_DO_SET_MODE, FORMATION, "formation start", retry_s=2.0)
             assert str(refused.value) == (
                 "vehicles [1] did not accept formation start: "
-                "vehicle 1 disarmed, last said 'Mission rejected: not armed'"
+                "vehicle 1 disarmed, last said 'Formation rejected: not armed'"
             )
             gs.command_all(
                 m.MAV_CMD_DO_SET_MODE, FORMATION, "formation start", retry_s=60.0, rearm=True
