@@ -44,7 +44,8 @@ from sitl import pid_of, short_paper_dynamic, start_launch
 
 from protocol import keys
 from protocol.fuzz import FrameFuzzer
-from protocol.mavlink import GCS_COMPID, GCS_SYSID
+from protocol.mavlink import FORMATION_MODE as FORMATION
+from protocol.mavlink import GCS_COMPID, GCS_SYSID, px4_custom_mode
 from protocol.ports import PortPlan, free_port_offset
 from protocol.session import client_config, open_session
 from swarm_sitl.swarm import simulate
@@ -54,7 +55,7 @@ N_FRAMES = 100_000
 VEHICLE_SEED = 2026
 GCS_SEED = 14
 NAN, INF = math.nan, math.inf
-FORMATION_MODE = 4 << 16 | 4 << 24
+FORMATION_MODE = px4_custom_mode(*FORMATION)
 
 
 def _frames(seed: int, target: tuple[int, int], senders: list[tuple[int, int]]) -> list[bytes]:
