@@ -52,6 +52,7 @@ class Limits:
     suite tightens them for our simulator."""
 
     heartbeat_min_hz: float = 0.6
+    heartbeat_max_hz: float = float("inf")
     heartbeat_max_gap_s: float = 3.0
     sequence_gap_fraction: float = 0.01
     horizontal_m: float = 1.0

@@ -82,7 +82,10 @@ def heartbeat_rate(ctx: Context) -> Result:
     gaps = [b - a for a, b in itertools.pairwise(t)] or [math.inf]
     rate = (len(t) - 1) / span if span > 0 else 0.0
     seen = f"{len(t) - 1} beats in {span:.1f} s ({rate:.2f} Hz), largest gap {max(gaps):.2f} s"
-    if rate < lim.heartbeat_min_hz or max(gaps) > lim.heartbeat_max_gap_s:
+    if (
+        not lim.heartbeat_min_hz <= rate <= lim.heartbeat_max_hz
+        or max(gaps) > lim.heartbeat_max_gap_s
+    ):
         return fail(seen)
     return ok(seen)
 

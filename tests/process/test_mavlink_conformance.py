@@ -38,6 +38,10 @@ from pymavlink import mavutil
 
 from protocol.mavlink import INT32_MAX, MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME, px4_custom_mode
 from protocol.ports import PortPlan, free_port_offset
+from swarm_sitl.conform.client import Client
+from swarm_sitl.conform.link import Link, parse_endpoint
+from swarm_sitl.conform.messages import new_parser
+from swarm_sitl.conform.registry import Context, Limits, Result, Status, check_rule
 from vehicle_sim.autopilot import parameters, telemetry
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -51,6 +55,20 @@ ACK_QUIET_S = 0.6  # after an ACK, how long we listen for a (wrong) second one
 KEPT = {"STATUSTEXT", "HOME_POSITION", "AUTOPILOT_VERSION"}  # kept while waiting for others
 FLYER_HOME = (-33.85, 151.2, 20.0)  # southern and eastern hemisphere
 FLYER_START = (1.0, -2.0, 0.0)  # ENU: 1 m east, 2 m south of the origin
+CURRENT_MODE_ID = 436
+OURS = Limits(
+    heartbeat_min_hz=0.6,
+    heartbeat_max_hz=1.5,
+    sequence_gap_fraction=0.0,  # loopback loses nothing: every gap would be ours
+    horizontal_m=0.03,
+    vertical_m=0.01,
+    velocity_cmps=1.0,
+    attitude_rad=0.05,
+    heading_cdeg=150.0,
+    interval_ms=0.0,  # simulated time between samples: exact
+)
+"""The conformance rules' tolerances for our simulator (one instant's messages
+from one state, no estimator): far tighter than for any autopilot."""
 
 
 class Vehicle:
@@ -73,6 +91,31 @@ class Vehicle:
         # as every ground station does: answer the vehicle's heartbeat with ours,
         # which starts the API link's streams
         self.conn.mav.heartbeat_send(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+    def rule(self, rule_id: str) -> Result:
+        """One conformance rule (swarm_sitl.conform, the same definition that
+        `swarm-sitl conform` runs) on this vehicle, with our tight limits: the
+        pymavlink client steps aside while the rule's client holds the port."""
+        api = self.plan.vehicle_api_remote(1)[1]
+        self.conn.close()
+        link = Link(parse_endpoint(f"udpin:127.0.0.1:{api}"), new_parser(0, 0))
+        try:
+            client = Client(link, 1)
+            assert client.find_target(10.0) is not None
+            return check_rule(rule_id, Context(client, OURS))
+        finally:
+            link.close()
+            self.conn = mavutil.mavlink_connection(
+                f"udpin:127.0.0.1:{api}", source_system=CLIENT[0], source_component=CLIENT[1]
+            )
+            self.backlog.clear()
+            self.wait("HEARTBEAT", 10.0)
+            self.conn.mav.heartbeat_send(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+    def passes(self, *rule_ids: str) -> None:
+        for rule_id in rule_ids:
+            res = self.rule(rule_id)
+            assert res.status is Status.PASS, f"{rule_id}: {res.detail}"
 
     def close(self) -> int | None:
         self.proc.terminate()
@@ -202,11 +245,8 @@ def flyer() -> Iterator[Vehicle]:
 
 
 def test_heartbeat_is_about_1_hz(ground):
-    ground.wait("HEARTBEAT")
-    t0 = time.monotonic()
-    beats = ground.collect("HEARTBEAT", 6.0)
-    span = time.monotonic() - t0
-    assert 0.6 <= len(beats) / span <= 1.5, f"{len(beats)} heartbeats in {span:.1f} s"
+    """Rule heartbeat.rate, with our bounds 0.6..1.5 Hz."""
+    ground.passes("heartbeat.present", "heartbeat.rate")
 
 
 def test_sequence_numbers_count_every_frame_so_clients_report_no_loss(ground):
@@ -221,6 +261,8 @@ def test_sequence_numbers_count_every_frame_so_clients_report_no_loss(ground):
     assert ground.conn.mav_count - count0 > 100
     # UDP on loopback loses nothing: every gap pymavlink counts would be ours
     assert ground.conn.mav_loss == loss0
+    # rules link.sequence (with no loss allowed) and link.mavlink2
+    ground.passes("link.sequence", "link.mavlink2")
 
 
 def test_api_link_streams_start_when_a_client_is_heard():
@@ -258,6 +300,7 @@ def test_api_link_streams_start_when_a_client_is_heard():
 
 
 def test_heartbeat_content_px4_quadrotor_autopilot_component(ground):
+    ground.passes("heartbeat.content", "modes.heartbeat-decode")
     hb = ground.heartbeat()
     assert (hb.get_srcSystem(), hb.get_srcComponent()) == (1, m.MAV_COMP_ID_AUTOPILOT1)
     assert hb.type == m.MAV_TYPE_QUADROTOR and hb.autopilot == m.MAV_AUTOPILOT_PX4
@@ -268,6 +311,7 @@ def test_heartbeat_content_px4_quadrotor_autopilot_component(ground):
 
 
 def test_sys_status_sensor_bits_prearm_check_and_battery(ground):
+    ground.passes("telemetry.streams", "telemetry.sys-status")
     st = ground.wait("SYS_STATUS")
     need = (
         m.MAV_SYS_STATUS_SENSOR_3D_GYRO
@@ -289,6 +333,7 @@ def test_sys_status_sensor_bits_prearm_check_and_battery(ground):
 
 
 def test_extended_sys_state_and_home_position_on_the_ground(ground):
+    ground.passes("telemetry.landed-state", "identity.home-position")
     ess = ground.wait("EXTENDED_SYS_STATE")
     assert ess.landed_state == m.MAV_LANDED_STATE_ON_GROUND
     home = ground.wait("HOME_POSITION", 5.0)
@@ -332,7 +377,7 @@ def test_extended_sys_state_and_home_position_on_the_ground(ground):
         pytest.param(
             m.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, (1,), m.MAV_RESULT_UNSUPPORTED, id="reboot"
         ),
-        pytest.param(m.MAV_CMD_REQUEST_MESSAGE, (300,), m.MAV_RESULT_UNSUPPORTED, id="req-300"),
+        pytest.param(m.MAV_CMD_REQUEST_MESSAGE, (12345,), m.MAV_RESULT_UNSUPPORTED, id="req-12345"),
         pytest.param(m.MAV_CMD_REQUEST_MESSAGE, (NAN,), m.MAV_RESULT_DENIED, id="req-nan"),
         pytest.param(m.MAV_CMD_SET_MESSAGE_INTERVAL, (30, NAN), m.MAV_RESULT_DENIED, id="iv-nan"),
         pytest.param(m.MAV_CMD_SET_MESSAGE_INTERVAL, (30, -5), m.MAV_RESULT_DENIED, id="iv-neg"),
@@ -346,6 +391,11 @@ def test_position_mode_is_left_for_hold(ground):
     """(The parametrized cases leave Position or Hold: back to Hold.)"""
     assert ground.command(m.MAV_CMD_DO_SET_MODE, 1, 4, 3) == m.MAV_RESULT_ACCEPTED
     assert ground.heartbeat(lambda hb: hb.custom_mode == HOLD).custom_mode == HOLD
+
+
+def test_unknown_commands_one_ack_to_the_sender_long_and_int(ground):
+    """Rules commands.ack (confirmation 0 and 1) and commands.command-int."""
+    ground.passes("commands.ack", "commands.command-int", "commands.request-message")
 
 
 @pytest.mark.parametrize(
@@ -456,6 +506,7 @@ def test_statustext_on_arm_disarm_and_a_refusal(ground):
 
 
 def test_messages_for_another_system_or_component_are_ignored(ground):
+    ground.passes("commands.targeting")  # commands: other system, other component, 0, (0, 0)
     ground.drain()
     ground.send_long(m.MAV_CMD_COMPONENT_ARM_DISARM, 1, target=(2, 1))
     ground.send_long(m.MAV_CMD_COMPONENT_ARM_DISARM, 1, target=(1, 5))
@@ -476,6 +527,7 @@ def test_target_component_0_is_answered(ground):
 
 
 def test_parameter_list_has_every_index_once_and_each_rereads_by_index(ground):
+    ground.passes("params.list", "params.read", "params.set-echo")
     ground.drain()
     ground.conn.mav.param_request_list_send(1, 0)
     got: dict[int, Any] = {}
@@ -517,9 +569,7 @@ def test_refused_parameter_set_echoes_the_value_in_force(ground, name, value):
 
 
 def test_unknown_parameter_set_gets_no_value(ground):
-    ground.drain()
-    ground.conn.mav.param_set_send(1, 1, b"NO_SUCH_PARAM", 1.0, m.MAV_PARAM_TYPE_REAL32)
-    assert ground.collect("PARAM_VALUE", 1.5) == []
+    ground.passes("params.set-unknown")
 
 
 def test_battery_capacity_parameter_set_is_echoed_and_used(ground):
@@ -547,6 +597,7 @@ def _attitude_period_ms(v: Vehicle, n: int = 8) -> set[int]:
 
 
 def test_set_message_interval_changes_disables_and_restores_a_stream(ground):
+    ground.passes("commands.message-interval")  # 200 ms exactly, -1 off, 0 back
     att = m.MAVLINK_MSG_ID_ATTITUDE
     assert _attitude_period_ms(ground) == {20}  # the API link's default, 50 Hz
     ground.set_interval(att, 100_000)
@@ -580,7 +631,13 @@ def test_autopilot_version_capabilities_on_request(ground):
         | m.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
         | m.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
         | m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+        # the mission microservice (issue 17): INT items, float items, fence, rally
+        | m.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+        | m.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+        | m.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+        | m.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
     )
+    ground.passes("identity.autopilot-version", "identity.protocol-version")
     ground.drain()
     assert ground.collect("AUTOPILOT_VERSION", 1.5) == []  # not a stream
     assert ground.command(m.MAV_CMD_REQUEST_MESSAGE, 148) == m.MAV_RESULT_ACCEPTED
@@ -723,6 +780,7 @@ def test_do_reposition_command_int_holds_at_the_global_target(flyer):
 
 def test_geodetic_position_agrees_with_local_position_and_home(flyer):
     _airborne(flyer)
+    flyer.passes("frames.global-local", "frames.attitude")  # 3 cm, 1 cm, 1 cm/s
     home = flyer.wait("HOME_POSITION", 5.0)
     # home is the launch point: 2 m south and 1 m east of the origin (--home)
     assert (home.x, home.y) == pytest.approx((FLYER_START[1], FLYER_START[0]), abs=1e-6)
@@ -899,7 +957,8 @@ def test_offboard_stream_loss_falls_back_to_hold_within_1_s(flyer):
     _airborne(flyer)
     lpn, _ = _samples(flyer)
     here = (lpn.x, lpn.y, lpn.z)
-    flyer.set_interval(m.MAVLINK_MSG_ID_HEARTBEAT, 20_000)  # the mode every other tick
+    # the mode every other tick (HEARTBEAT's own interval cannot be changed)
+    flyer.set_interval(CURRENT_MODE_ID, 20_000)
     client = OffboardClient(flyer)
 
     def hold_here(t: float):
@@ -916,12 +975,12 @@ def test_offboard_stream_loss_falls_back_to_hold_within_1_s(flyer):
     # the vehicle's time just before the last setpoint left: it arrived later
     sent_ms = client.lpn_ms_at_last_send
     assert sent_ms is not None
-    flyer.wait("HEARTBEAT", 10.0, lambda h: h.custom_mode == HOLD)
+    flyer.wait("CURRENT_MODE", 10.0, lambda h: h.custom_mode == HOLD)
     hold_ms = flyer.wait("LOCAL_POSITION_NED", 5.0).time_boot_ms  # at or after the switch
     assert 0.4 <= (hold_ms - sent_ms) / 1000.0 <= 1.0  # COM_OF_LOSS_T 0.5 s, plus ticks
     text = flyer.wait("STATUSTEXT", 5.0, lambda s: "setpoints lost" in s.text)
     assert text.severity == m.MAV_SEVERITY_WARNING and "Hold" in text.text
-    flyer.set_interval(m.MAVLINK_MSG_ID_HEARTBEAT, 0)
+    flyer.set_interval(CURRENT_MODE_ID, 0)
 
 
 def test_land_disarms_by_itself_with_statustext(flyer):
