@@ -133,7 +133,7 @@ def test_a_heartbeat_only_endpoint_fails_the_right_rules(tmp_path: Path) -> None
         "link.sequence",
         "modes.heartbeat-decode",
     }
-    na = {"ping", "timesync"} | FLIGHT
+    na = {"ping", "timesync", "commands.message-interval"} | FLIGHT  # no ATTITUDE to change
     assert {k for k, s in status.items() if s == "PASS"} == passing, out
     assert {k for k, s in status.items() if s == "N/A"} == na, out
     assert {k for k, s in status.items() if s == "FAIL"} == ALL - passing - na, out
