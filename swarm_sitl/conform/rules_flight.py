@@ -114,7 +114,7 @@ def _reposition(c: Client, ctx: Context) -> str:
     c.command_int(
         m.MAV_CMD_DO_REPOSITION,
         m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-        p=(-1, 0, 0, NAN),
+        p=(-1, 1, 0, NAN),  # p2: MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, as MAVSDK sends
         x=round(lat * 1e7),
         y=round(lon * 1e7),
         z=alt,
