@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-MAV_RESULT_IN_PROGRESS = 5
+from protocol.mavlink import MAV_RESULT_IN_PROGRESS
 
 
 @dataclass

@@ -15,6 +15,8 @@ import math
 from collections.abc import Callable
 from typing import Any, Final
 
+from protocol.named_values import FORM_AVD_NAME, REPORT_NAMES, FormAvd
+
 POSITION_LIMIT_M: Final = 1.0e4
 """A position farther than this from the fleet's origin is absurd here (a
 formation flight spans tens of metres; the local frame is flat-earth)."""
@@ -23,10 +25,9 @@ QUAT_NORM_TOLERANCE: Final = 0.01
 """|q| within 1 +- this (float32 on the wire keeps it within 1e-6)."""
 RATE_LIMIT_RADPS: Final = 100.0
 ESTIMATE_LIMIT_MPS2: Final = 1.0e3
-REPORT_NAMES: Final = frozenset({"LDR_P50", "LDR_P99", "LAG_MAX", "CPU_PCT"})
 REPORT_LIMIT: Final = 1.0e7
 """Latencies (ms), lags (ms) and CPU shares (%) above this are not measurements."""
-AVOID_FLAGS_MAX: Final = 7
+AVOID_FLAGS_MAX: Final = int(FormAvd.AVOIDING | FormAvd.NEAR_VEHICLE | FormAvd.NEAR_OBSTACLE)
 
 
 def _finite(*values: float) -> bool:
@@ -84,7 +85,7 @@ def _named_int(msg: Any) -> str | None:
     name = _name(msg.name)
     if name is None:
         return "name not printable ASCII"
-    if name == "FORM_AVD" and not 0 <= msg.value <= AVOID_FLAGS_MAX:
+    if name == FORM_AVD_NAME and not 0 <= msg.value <= AVOID_FLAGS_MAX:
         return "avoidance flags out of range"
     return None
 

@@ -26,7 +26,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
-import numpy as np
 import zenoh
 
 from gcs import host
@@ -165,6 +164,7 @@ class GroundStation:
         self.world_ticks: dict[int, int] = {}
         """Each vehicle's last state tick when the world was first published."""
         self.speed = 1.0
+        self.realtime = False
         self._next_leader_s = 0.0
         self.leader_period_s = 0.02  # 50 Hz
         self._next_proximity_s = 0.0
@@ -177,11 +177,10 @@ class GroundStation:
     def _on_mavlink(self, sysid: int, msg: Any) -> None:
         if not 1 <= sysid <= self.scenario.n_vehicles:
             return
-        if self.mission_t0 is None:
-            self.recorder.add(sysid, msg)  # lockstep: stamped with simulated time
-        else:
-            arrival_ms = max(0, round(self.mission_time_s() * 1000.0))
-            self.recorder.add(sysid, msg, arrival_ms)
+        if self.mission_t0 is not None:  # real time: put on the mission clock by arrival
+            self.recorder.add(sysid, msg, round(self.mission_time_s() * 1000.0))
+        elif not self.realtime:  # lockstep: stamped with simulated time
+            self.recorder.add(sysid, msg)
         if self.web is not None:
             self.web.on_mavlink(sysid, msg)
 
@@ -453,6 +452,7 @@ class GroundStation:
         scn = self.scenario
         n = scn.n_vehicles
         self.speed = speed
+        self.realtime = True  # nothing is recorded before the mission clock starts
         # the vehicles' states are samples taken once a loop (polled, in a ring
         # of eight per vehicle): no thread of ours wakes per state, where the
         # lockstep loop blocks on each one (Mailbox.wait)
@@ -514,8 +514,7 @@ class GroundStation:
         if self.mission_t0 is not None and until is not None:
             self.recorder.resample(round(self.leader_period_s * 1000), until)
         # a vehicle lost during the mission is left out of the arrays and metrics
-        traj = self.recorder.arrays(self.scenario, until, vids=self.active())
-        traj["safety_distance_m"] = np.asarray(0.7)
+        traj = self.recorder.trajectory(self.scenario, until, vids=self.active())
         metrics: dict[str, Any] = {
             "scenario": self.scenario.name,
             "method": self.method,
@@ -523,7 +522,7 @@ class GroundStation:
         }
         failure = None
         try:
-            metrics.update(compute_metrics(traj, metric_params(self.scenario)))
+            metrics.update(compute_metrics(traj, metric_params(self.scenario)).as_dict())
         except Exception as exc:  # e.g. no telemetry at all: the files still get written
             failure = f"the metrics could not be computed ({type(exc).__name__}: {exc})"
             metrics["error"] = failure

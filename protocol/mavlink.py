@@ -168,6 +168,9 @@ INT32_MAX: Final = 2**31 - 1
 """COMMAND_INT x/y value meaning "not set" (keep the current position)."""
 
 
+MAV_RESULT_IN_PROGRESS: Final = int(mavlink2.MAV_RESULT_IN_PROGRESS)
+
+
 def check_vehicle_sysid(vid: int) -> int:
     """Return `vid` if it may be a vehicle's MAVLink system id, else raise ValueError.
 
@@ -606,6 +609,7 @@ __all__ = [
     "MAVPROXY_SYSID",
     "MAVSDK_SYSID",
     "MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME",
+    "MAV_RESULT_IN_PROGRESS",
     "MISSION_MODE",
     "PARAM_ID_MAX",
     "PARAM_TYPES",

@@ -1,6 +1,7 @@
-"""The metrics of a run, defined once, computed from the recorded trajectory alone.
+"""The metrics of a run, defined once (`Metrics`), computed from the recorded
+trajectory alone (results.trajectory).
 
-Inputs are the arrays of `trajectory.npz` (sampled at 50 Hz), so the in-process
+Inputs are a Trajectory (sampled at 50 Hz), so the in-process
 runner and the ground station (which only has telemetry) compute the same
 numbers. The paper does not define its table metrics; ours:
 
@@ -28,15 +29,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
+from results.trajectory import SAFETY_DISTANCE_M, Trajectory
 from world.obstacles import MeshDistance
 
 ASSEMBLED_TOLERANCE_M = 0.1
 SWITCH_WINDOW_S = 10.0
-SAFETY_DISTANCE_M = 0.7
 
 
 @dataclass(frozen=True)
@@ -62,20 +63,16 @@ def pair_distances(pos_enu_m: np.ndarray) -> tuple[np.ndarray, list[tuple[int, i
     return d, pairs
 
 
-def obstacle_clearance(traj: Mapping[str, np.ndarray]) -> np.ndarray:
+def obstacle_clearance(traj: Trajectory) -> np.ndarray:
     """[T, N, M] signed distance from each vehicle centre to each obstacle surface."""
-    pos = np.asarray(traj["pos_enu_m"], dtype=float)
+    pos = traj.pos_enu_m
     t_n, n = pos.shape[:2]
-    names = traj.get("obstacle_names", np.zeros(0))
-    m = len(names)
-    out = np.full((t_n, n, m), np.inf)
-    for k in range(m):
-        verts = np.asarray(traj[f"obstacle_{k}_vertices_m"], dtype=float)
-        faces = np.asarray(traj[f"obstacle_{k}_faces"], dtype=np.int64)
-        query = MeshDistance(verts, faces)
-        radius = float(np.linalg.norm(verts, axis=1).max())
-        opos = np.asarray(traj["obstacle_pos_enu_m"], dtype=float)[:, k]
-        yaw = np.asarray(traj["obstacle_yaw_rad"], dtype=float)[:, k]
+    out = np.full((t_n, n, len(traj.obstacles)), np.inf)
+    for k, ob in enumerate(traj.obstacles):
+        query = MeshDistance(ob.vertices_m, ob.faces)
+        radius = float(np.linalg.norm(ob.vertices_m, axis=1).max())
+        opos = traj.obstacle_pos_enu_m[:, k]
+        yaw = traj.obstacle_yaw_rad[:, k]
         rel = pos - opos[:, None, :]
         c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
         # world -> body: rotate by -yaw about z
@@ -102,14 +99,14 @@ def count_entries(flags: np.ndarray) -> int:
     return int(starts)
 
 
-def tracking_window(traj: Mapping[str, np.ndarray], tracking_start_s: float = 15.0) -> np.ndarray:
+def tracking_window(traj: Trajectory, tracking_start_s: float = 15.0) -> np.ndarray:
     """[T] mask of the samples that count for the tracking error."""
-    t = np.asarray(traj["t"], dtype=float)
-    err = np.linalg.norm(np.asarray(traj["pos_enu_m"]) - np.asarray(traj["slot_enu_m"]), axis=2)
+    t = traj.t
+    err = np.linalg.norm(traj.pos_enu_m - traj.slot_enu_m, axis=2)
     assembled = (err <= ASSEMBLED_TOLERANCE_M).all(axis=1)
     t_first = float(t[np.argmax(assembled)]) if assembled.any() else math.inf
     mask = t >= min(t_first, tracking_start_s)
-    for ts in np.asarray(traj.get("formation_switch_times_s", np.zeros(0)), dtype=float):
+    for ts in traj.formation_switch_times_s:
         after = t >= ts
         back = np.logical_and(after, assembled)
         t_back = t[np.argmax(back)] if back.any() else math.inf
@@ -117,23 +114,51 @@ def tracking_window(traj: Mapping[str, np.ndarray], tracking_start_s: float = 15
     return mask
 
 
+@dataclass(frozen=True)
+class Metrics:
+    """The figures of one run (definitions: the module docstring)."""
+
+    avoidance_time_s: float
+    max_avoidance_speed_mps: float
+    max_tracking_error_m: float
+    mean_tracking_error_m: float
+    min_separation_m: float
+    min_obstacle_clearance_m: float
+    collisions: int
+    safety_violations: int
+    separation_below_safety_s: float
+    assembled_time_s: float
+    first_avoidance_time_s: float
+    max_speed_mps: float
+    sim_time_s: float
+    obstacles_interacted: tuple[str, ...]
+
+    def as_dict(self) -> dict[str, float | int | list[str]]:
+        """The figures by name, as metrics.json holds them."""
+        out: dict[str, float | int | list[str]] = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            out[f.name] = list(value) if isinstance(value, tuple) else value
+        return out
+
+
 def compute_metrics(
-    traj: Mapping[str, np.ndarray], params: MetricParams = MetricParams()
-) -> dict[str, float | int | list[str]]:
-    """Every metric of a run from its trajectory arrays (see the module docstring)."""
-    t = np.asarray(traj["t"], dtype=float)
-    pos = np.asarray(traj["pos_enu_m"], dtype=float)
-    vel = np.asarray(traj["vel_enu_mps"], dtype=float)
-    slot = np.asarray(traj["slot_enu_m"], dtype=float)
-    avoiding = np.asarray(traj["avoiding"], dtype=bool)
+    traj: Trajectory | Mapping[str, np.ndarray], params: MetricParams = MetricParams()
+) -> Metrics:
+    """Every metric of a run from its trajectory (see the module docstring); a
+    mapping of trajectory.npz arrays is read as a Trajectory."""
+    tr = traj if isinstance(traj, Trajectory) else Trajectory.from_mapping(traj)
+    t, pos = tr.t, tr.pos_enu_m
+    if len(t) == 0:
+        raise ValueError("the trajectory has no samples")
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
-    speed = np.linalg.norm(vel, axis=2)
-    any_avoid = avoiding.any(axis=1)
-    err = np.linalg.norm(pos - slot, axis=2)
-    window = tracking_window(traj, params.tracking_start_s)
+    speed = np.linalg.norm(tr.vel_enu_mps, axis=2)
+    any_avoid = tr.avoiding.any(axis=1)
+    err = np.linalg.norm(pos - tr.slot_enu_m, axis=2)
+    window = tracking_window(tr, params.tracking_start_s)
     seps, _ = pair_distances(pos)
-    clear = obstacle_clearance(traj)
-    names = [str(s) for s in traj.get("obstacle_names", np.zeros(0))]
+    clear = obstacle_clearance(tr)
+    names = tr.obstacle_names
     interacted = sorted(
         {
             names[k]
@@ -148,22 +173,21 @@ def compute_metrics(
         seps <= params.vehicle_prohibited_m
     )
     assembled = (err <= ASSEMBLED_TOLERANCE_M).all(axis=1)
-    first_avoid = float(t[np.argmax(any_avoid)]) if any_avoid.any() else math.nan
-    return {
-        "avoidance_time_s": float(any_avoid.sum() * dt),
-        "max_avoidance_speed_mps": float(speed[any_avoid].max()) if any_avoid.any() else 0.0,
-        "max_tracking_error_m": float(err[window].max()) if window.any() else math.nan,
-        "mean_tracking_error_m": float(err[window].mean()) if window.any() else math.nan,
-        "min_separation_m": float(seps.min()) if seps.size else math.inf,
-        "min_obstacle_clearance_m": float(clear.min()) if clear.size else math.inf,
-        "collisions": collisions,
-        "safety_violations": violations,
-        "separation_below_safety_s": float((seps < params.safety_distance_m).any(axis=1).sum() * dt)
+    return Metrics(
+        avoidance_time_s=float(any_avoid.sum() * dt),
+        max_avoidance_speed_mps=float(speed[any_avoid].max()) if any_avoid.any() else 0.0,
+        max_tracking_error_m=float(err[window].max()) if window.any() else math.nan,
+        mean_tracking_error_m=float(err[window].mean()) if window.any() else math.nan,
+        min_separation_m=float(seps.min()) if seps.size else math.inf,
+        min_obstacle_clearance_m=float(clear.min()) if clear.size else math.inf,
+        collisions=collisions,
+        safety_violations=violations,
+        separation_below_safety_s=float((seps < params.safety_distance_m).any(axis=1).sum() * dt)
         if seps.size
         else 0.0,
-        "assembled_time_s": float(t[np.argmax(assembled)]) if assembled.any() else math.nan,
-        "first_avoidance_time_s": first_avoid,
-        "max_speed_mps": float(speed.max()),
-        "sim_time_s": float(t[-1] - t[0]) if len(t) else 0.0,
-        "obstacles_interacted": interacted,
-    }
+        assembled_time_s=float(t[np.argmax(assembled)]) if assembled.any() else math.nan,
+        first_avoidance_time_s=float(t[np.argmax(any_avoid)]) if any_avoid.any() else math.nan,
+        max_speed_mps=float(speed.max()),
+        sim_time_s=float(t[-1] - t[0]),
+        obstacles_interacted=tuple(interacted),
+    )

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +29,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Polygon
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+from results.trajectory import Trajectory
 
 __all__ = ["PLOT_FILE_NAMES", "write_plots"]
 
@@ -91,10 +93,6 @@ class _Obstacle:
             or np.ptp(self.yaw_rad) > STATIC_YAW_TOL_RAD
         )
 
-    def subset(self, keep: np.ndarray) -> _Obstacle:
-        """The same obstacle at the kept samples only."""
-        return replace(self, pos_enu_m=self.pos_enu_m[keep], yaw_rad=self.yaw_rad[keep])
-
     def footprint_enu_m(self, i: int) -> np.ndarray:
         """World x-y footprint polygon [H, 2] at time index ``i``."""
         return _rotate_xy(self.footprint_body_m, float(self.yaw_rad[i])) + self.pos_enu_m[i, :2]
@@ -128,91 +126,43 @@ class _Run:
         return int(self.pos_enu_m.shape[1])
 
     @staticmethod
-    def from_mapping(traj: Mapping[str, np.ndarray]) -> _Run:
-        def get(key: str) -> np.ndarray:
-            if key not in traj:
-                raise KeyError(f"trajectory is missing {key!r}")
-            return np.asarray(traj[key])
-
-        t_s = get("t").astype(float)
-        T = t_s.shape[0]
-        pos = get("pos_enu_m").astype(float)
-        if pos.ndim != 3 or pos.shape[0] != T or pos.shape[2] != 3:
-            raise ValueError(f"pos_enu_m must be [T={T}, N, 3], got {pos.shape}")
-        N = pos.shape[1]
-
-        def vehicle_array(key: str, trailing: tuple[int, ...], dtype: type) -> np.ndarray:
-            arr: np.ndarray = get(key).astype(dtype)
-            if arr.shape != (T, N, *trailing):
-                raise ValueError(f"{key} must have shape {(T, N, *trailing)}, got {arr.shape}")
-            return arr
-
-        leader = get("leader_pos_enu_m").astype(float)
-        if leader.shape != (T, 3):
-            raise ValueError(f"leader_pos_enu_m must have shape {(T, 3)}, got {leader.shape}")
-        vehicle_ids = get("vehicle_ids").astype(int).reshape(-1)
-        if vehicle_ids.shape != (N,):
-            raise ValueError(f"vehicle_ids must have shape {(N,)}, got {vehicle_ids.shape}")
-
-        # A run without obstacles may omit the obstacle keys altogether.
-        if "obstacle_names" in traj:
-            names = [str(n) for n in np.asarray(traj["obstacle_names"]).reshape(-1)]
-        elif "obstacle_pos_enu_m" in traj:
-            names = [
-                f"obstacle {k}" for k in range(np.asarray(traj["obstacle_pos_enu_m"]).shape[1])
-            ]
-        else:
-            names = []
-        obstacles: list[_Obstacle] = []
-        if names:
-            obs_pos = get("obstacle_pos_enu_m").astype(float)
-            obs_yaw = get("obstacle_yaw_rad").astype(float)
-            M = len(names)
-            if obs_pos.shape != (T, M, 3) or obs_yaw.shape != (T, M):
-                raise ValueError(
-                    f"obstacle pose arrays must be [T, M={M}, 3] and [T, M], "
-                    f"got {obs_pos.shape} and {obs_yaw.shape}"
-                )
-            for k, name in enumerate(names):
-                verts = get(f"obstacle_{k}_vertices_m").astype(float).reshape(-1, 3)
-                faces = get(f"obstacle_{k}_faces").astype(int).reshape(-1, 3)
-                obstacles.append(
-                    _Obstacle(
-                        name=name,
-                        vertices_body_m=verts,
-                        faces=faces,
-                        pos_enu_m=obs_pos[:, k, :],
-                        yaw_rad=obs_yaw[:, k],
-                        footprint_body_m=_convex_hull_2d(verts[:, :2]),
-                    )
-                )
-
-        vel = vehicle_array("vel_enu_mps", (3,), float)
-        slot = vehicle_array("slot_enu_m", (3,), float)
-        # a sample with a non-finite time, position, velocity, slot or leader is
-        # skipped (the rest of the run is still drawn); estimates may be NaN
-        # where none arrived, which matplotlib leaves as gaps
+    def from_trajectory(traj: Trajectory) -> _Run:
+        """The plots' view of a run: samples with a non-finite time, position,
+        velocity, slot or leader skipped (the rest of the run is still drawn;
+        estimates may be NaN where none arrived, which matplotlib leaves as
+        gaps), and each obstacle's footprint."""
         keep = (
-            np.isfinite(t_s)
-            & np.isfinite(pos).all(axis=(1, 2))
-            & np.isfinite(vel).all(axis=(1, 2))
-            & np.isfinite(slot).all(axis=(1, 2))
-            & np.isfinite(leader).all(axis=1)
+            np.isfinite(traj.t)
+            & np.isfinite(traj.pos_enu_m).all(axis=(1, 2))
+            & np.isfinite(traj.vel_enu_mps).all(axis=(1, 2))
+            & np.isfinite(traj.slot_enu_m).all(axis=(1, 2))
+            & np.isfinite(traj.leader_pos_enu_m).all(axis=1)
         )
-        obstacles = [ob.subset(keep) for ob in obstacles]
+        tr = traj.select(keep)
+        obstacles = tuple(
+            _Obstacle(
+                name=ob.name,
+                vertices_body_m=ob.vertices_m,
+                faces=ob.faces,
+                pos_enu_m=tr.obstacle_pos_enu_m[:, k, :],
+                yaw_rad=tr.obstacle_yaw_rad[:, k],
+                footprint_body_m=_convex_hull_2d(ob.vertices_m[:, :2]),
+            )
+            for k, ob in enumerate(tr.obstacles)
+        )
         return _Run(
-            t_s=t_s[keep],
-            pos_enu_m=pos[keep],
-            vel_enu_mps=vel[keep],
-            slot_enu_m=slot[keep],
-            leader_pos_enu_m=leader[keep],
-            avoiding=vehicle_array("avoiding", (), bool)[keep],
-            dist_true_mps2=vehicle_array("dist_true_mps2", (3,), float)[keep],
-            dist_hat_mps2=vehicle_array("dist_hat_mps2", (3,), float)[keep],
-            vehicle_ids=vehicle_ids,
-            formation_switch_times_s=get("formation_switch_times_s").astype(float).reshape(-1),
-            safety_distance_m=float(get("safety_distance_m").reshape(-1)[0]),
-            obstacles=tuple(obstacles),
+            t_s=tr.t,
+            pos_enu_m=tr.pos_enu_m,
+            vel_enu_mps=tr.vel_enu_mps,
+            slot_enu_m=tr.slot_enu_m,
+            leader_pos_enu_m=tr.leader_pos_enu_m,
+            avoiding=tr.avoiding,
+            dist_true_mps2=tr.dist_true_mps2,
+            dist_hat_mps2=tr.dist_hat_mps2,
+            vehicle_ids=tr.vehicle_ids,
+            formation_switch_times_s=tr.formation_switch_times_s,
+            safety_distance_m=tr.safety_distance_m,
+            obstacles=obstacles,
         )
 
 
@@ -805,18 +755,20 @@ def _plot_disturbance(run: _Run, path: Path, title: str) -> Path:
 
 
 def write_plots(
-    traj: Mapping[str, np.ndarray], out_dir: Path, title: str = ""
+    traj: Trajectory | Mapping[str, np.ndarray], out_dir: Path, title: str = ""
 ) -> tuple[list[Path], dict[str, str]]:
     """Write the six PNG plots of one run into ``out_dir``.
 
-    ``traj`` is the contents of ``trajectory.npz`` (keys listed on :class:`_Run`);
-    it is not modified. ``title`` (e.g. "scenario 1, proposed") prefixes every plot
+    ``traj`` is a Trajectory (or the arrays of a ``trajectory.npz``, read as
+    one); it is not modified. ``title`` (e.g. "scenario 1, proposed") prefixes every plot
     title. Returns the paths written, in :data:`PLOT_FILE_NAMES` order, and the
     plots that failed ({file name: why}): a plot that raises is left out and
     named, the others are still drawn. Samples with non-finite values are
     skipped. A trajectory that is not one (missing or misshaped arrays) raises.
     """
-    run = _Run.from_mapping(traj)
+    run = _Run.from_trajectory(
+        traj if isinstance(traj, Trajectory) else Trajectory.from_mapping(traj)
+    )
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     speed_mps = np.linalg.norm(run.vel_enu_mps, axis=-1)

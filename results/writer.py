@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 import math
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +16,7 @@ import numpy as np
 from results.metrics import MetricParams
 from results.plots import write_plots
 from results.report import write_report
+from results.trajectory import Trajectory
 from world.scenario import Scenario
 
 
@@ -46,7 +47,7 @@ def write_outputs(
     out_dir: Path,
     scn: Scenario,
     method: str,
-    traj: Mapping[str, np.ndarray],
+    traj: Trajectory,
     metrics: dict[str, Any],
     plots: bool = True,
     log: Callable[[str], None] = lambda line: print(line, file=sys.stderr, flush=True),
@@ -56,7 +57,7 @@ def write_outputs(
     fails is named through `log` and returned ({file name: why}); it never
     loses the files before it, and never the other plots."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(out_dir / "trajectory.npz", **traj)  # type: ignore[arg-type]
+    traj.save(out_dir / "trajectory.npz")
     (out_dir / "metrics.json").write_text(json.dumps(json_ready(metrics), indent=2) + "\n")
     pngs: list[Path] = []
     failed: dict[str, str] = {}

@@ -22,7 +22,6 @@ import io
 import json
 import math
 import time
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,6 +39,7 @@ from gcs.web.scene import (
     hex_colour,
     separation_m,
 )
+from results.trajectory import Trajectory, TrajectoryError
 from vehicle_sim.formation.law import FormationGains
 from world.scenario import Scenario, ScenarioError, builtin_scenarios, load_scenario
 
@@ -90,31 +90,22 @@ def load_recording(run_dir: Path) -> Recording:
     if not path.is_file():
         raise ReplayError(f"{run_dir}: no trajectory.npz (the folder of a run is expected)")
     try:
-        with np.load(path, allow_pickle=False) as z:
-            d = {k: z[k] for k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
-        raise ReplayError(f"{path}: not a readable trajectory ({exc})") from None
-    need = ("t", "pos_enu_m", "q_wxyz", "vel_enu_mps", "slot_enu_m", "leader_pos_enu_m")
-    missing = [k for k in need if k not in d]
-    if missing:
-        raise ReplayError(f"{path}: missing arrays {', '.join(missing)}")
-    t = np.asarray(d["t"], dtype=float)
-    if t.ndim != 1 or len(t) == 0 or np.any(np.diff(t) < 0):
+        traj = Trajectory.load(path)
+    except TrajectoryError as exc:
+        raise ReplayError(str(exc)) from None
+    t = traj.t
+    if len(t) == 0 or np.any(np.diff(t) < 0):
         raise ReplayError(f"{path}: 't' must be a non-empty increasing 1-D array")
-    names = [str(x) for x in d.get("obstacle_names", np.zeros(0, dtype=str))]
-    opos = np.asarray(d.get("obstacle_pos_enu_m", np.zeros((len(t), 0, 3))), dtype=float)
-    oyaw = np.asarray(d.get("obstacle_yaw_rad", np.zeros((len(t), 0))), dtype=float)
-    obstacles = []
-    for k, name in enumerate(names):
-        moving = bool(np.ptp(opos[:, k], axis=0).max() > 0 or np.ptp(oyaw[:, k]) > 0)
-        obstacles.append(
-            SceneObstacle(
-                name,
-                np.asarray(d[f"obstacle_{k}_vertices_m"], dtype=float),
-                np.asarray(d[f"obstacle_{k}_faces"], dtype=np.int64),
-                moving,
-            )
+    opos, oyaw = traj.obstacle_pos_enu_m, traj.obstacle_yaw_rad
+    obstacles = tuple(
+        SceneObstacle(
+            ob.name,
+            ob.vertices_m,
+            ob.faces,
+            bool(np.ptp(opos[:, k], axis=0).max() > 0 or np.ptp(oyaw[:, k]) > 0),
         )
+        for k, ob in enumerate(traj.obstacles)
+    )
     scenario_name = ""
     metrics = run_dir / "metrics.json"
     if metrics.is_file():
@@ -122,14 +113,14 @@ def load_recording(run_dir: Path) -> Recording:
             scenario_name = str(json.loads(metrics.read_text()).get("scenario", ""))
     return Recording(
         t,
-        np.asarray(d["pos_enu_m"], dtype=float),
-        np.asarray(d["q_wxyz"], dtype=float),
-        np.asarray(d["vel_enu_mps"], dtype=float),
-        np.asarray(d["slot_enu_m"], dtype=float),
-        np.asarray(d["leader_pos_enu_m"], dtype=float),
+        traj.pos_enu_m,
+        traj.q_wxyz,
+        traj.vel_enu_mps,
+        traj.slot_enu_m,
+        traj.leader_pos_enu_m,
         opos,
         oyaw,
-        tuple(obstacles),
+        obstacles,
         scenario_name,
     )
 

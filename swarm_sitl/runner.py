@@ -13,7 +13,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -59,10 +58,9 @@ def run_one(
 
         rec = simulate(scn, method, duration_s=total, progress=tick)
     wall = time.perf_counter() - t0
-    traj = rec.as_arrays(scn)
-    traj["safety_distance_m"] = np.asarray(0.7)
+    traj = rec.trajectory(scn)
     metrics: dict[str, Any] = {"scenario": scn.name, "method": method}
-    metrics.update(compute_metrics(traj, metric_params(scn)))
+    metrics.update(compute_metrics(traj, metric_params(scn)).as_dict())
     metrics["wall_time_s"] = wall
     metrics["real_time_factor"] = metrics["sim_time_s"] / wall if wall > 0 else math.inf
     if out_dir is not None:

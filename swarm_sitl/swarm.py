@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from results.trajectory import Trajectory
 from vehicle_sim.autopilot.modes import AutopilotParams, AutopilotState, Mode, initial_autopilot
 from vehicle_sim.core.dynamics import landed_state
 from vehicle_sim.core.rotation import Vec3
@@ -26,10 +27,10 @@ from vehicle_sim.onboard import (
     FormationInputs,
     OnboardState,
     TickInfo,
+    form_avd,
     onboard_config,
     vehicle_tick,
 )
-from world.leader import slots_at
 from world.scenario import Scenario
 
 
@@ -107,7 +108,8 @@ class SwarmSim:
 
 @dataclass
 class Recording:
-    """Samples of a run; the arrays of trajectory.npz (see `as_arrays`)."""
+    """The vehicles' samples of a run; `trajectory` makes the typed Trajectory
+    (results.trajectory) of them, with the scenario's world at the same times."""
 
     t: list[float] = field(default_factory=list)
     pos: list[list[Vec3]] = field(default_factory=list)
@@ -115,73 +117,34 @@ class Recording:
     q: list[list[tuple[float, float, float, float]]] = field(default_factory=list)
     rotor: list[list[tuple[float, float, float, float]]] = field(default_factory=list)
     agent: list[list[Vec3]] = field(default_factory=list)
-    slot: list[list[Vec3]] = field(default_factory=list)
-    leader_pos: list[Vec3] = field(default_factory=list)
-    leader_vel: list[Vec3] = field(default_factory=list)
-    avoiding: list[list[bool]] = field(default_factory=list)
-    prohibited_vehicle: list[list[bool]] = field(default_factory=list)
-    prohibited_obstacle: list[list[bool]] = field(default_factory=list)
-    dist_true: list[list[Vec3]] = field(default_factory=list)
+    flags: list[list[int]] = field(default_factory=list)
     dist_hat: list[list[Vec3]] = field(default_factory=list)
-    obstacle_pos: list[list[Vec3]] = field(default_factory=list)
-    obstacle_yaw: list[list[float]] = field(default_factory=list)
 
     def sample(self, sim: SwarmSim, infos: list[TickInfo] | None) -> None:
-        scn, t = sim.scenario, sim.t_s
-        leader = sim.leader_at(t)
-        self.t.append(t)
+        self.t.append(sim.t_s)
         self.pos.append([s.vehicle.body.pos_enu_m for s in sim.states])
         self.vel.append([s.vehicle.body.vel_enu_mps for s in sim.states])
         self.q.append([s.vehicle.body.q_wxyz for s in sim.states])
         self.rotor.append([s.vehicle.body.rotor_radps for s in sim.states])
         self.agent.append([s.agent.pos_enu_m for s in sim.states])
-        self.slot.append(slots_at(leader, scn.schedule.offsets_at(t)))
-        self.leader_pos.append(leader.pos_enu_m)
-        self.leader_vel.append(leader.vel_enu_mps)
-        n = len(sim.states)
-        self.avoiding.append([i.avoiding for i in infos] if infos else [False] * n)
-        self.prohibited_vehicle.append(
-            [i.prohibited_vehicle for i in infos] if infos else [False] * n
+        self.flags.append(
+            [form_avd(i) for i in infos] if infos else [0] * len(sim.states)
         )
-        self.prohibited_obstacle.append(
-            [i.prohibited_obstacle for i in infos] if infos else [False] * n
-        )
-        d_acc, _ = scn.disturbance.at(t)
-        self.dist_true.append([d_acc] * n)
         self.dist_hat.append([s.vehicle.position.dist_hat_mps2 for s in sim.states])
-        poses = [ob.pose_at(t) for ob in scn.obstacles]
-        self.obstacle_pos.append([p for p, _ in poses])
-        self.obstacle_yaw.append([y for _, y in poses])
 
-    def as_arrays(self, scn: Scenario) -> dict[str, np.ndarray]:
-        m = len(scn.obstacles)
-        out: dict[str, np.ndarray] = {
-            "t": np.asarray(self.t, dtype=float),
-            "pos_enu_m": np.asarray(self.pos, dtype=float),
-            "vel_enu_mps": np.asarray(self.vel, dtype=float),
-            "q_wxyz": np.asarray(self.q, dtype=float),
-            "rotor_radps": np.asarray(self.rotor, dtype=float),
-            "agent_pos_enu_m": np.asarray(self.agent, dtype=float),
-            "slot_enu_m": np.asarray(self.slot, dtype=float),
-            "leader_pos_enu_m": np.asarray(self.leader_pos, dtype=float),
-            "leader_vel_enu_mps": np.asarray(self.leader_vel, dtype=float),
-            "avoiding": np.asarray(self.avoiding, dtype=bool),
-            "prohibited_vehicle": np.asarray(self.prohibited_vehicle, dtype=bool),
-            "prohibited_obstacle": np.asarray(self.prohibited_obstacle, dtype=bool),
-            "dist_true_mps2": np.asarray(self.dist_true, dtype=float),
-            "dist_hat_mps2": np.asarray(self.dist_hat, dtype=float),
-            "obstacle_pos_enu_m": np.asarray(self.obstacle_pos, dtype=float).reshape(
-                len(self.t), m, 3
-            ),
-            "obstacle_yaw_rad": np.asarray(self.obstacle_yaw, dtype=float).reshape(len(self.t), m),
-            "obstacle_names": np.asarray([o.name for o in scn.obstacles], dtype=str),
-            "vehicle_ids": np.arange(1, scn.n_vehicles + 1),
-            "formation_switch_times_s": np.asarray(scn.schedule.switch_times_s(), dtype=float),
-        }
-        for k, ob in enumerate(scn.obstacles):
-            out[f"obstacle_{k}_vertices_m"] = np.asarray(ob.vertices_m, dtype=float)
-            out[f"obstacle_{k}_faces"] = np.asarray(ob.faces, dtype=np.int64)
-        return out
+    def trajectory(self, scn: Scenario) -> Trajectory:
+        return Trajectory.build(
+            scn,
+            self.t,
+            range(1, scn.n_vehicles + 1),
+            np.asarray(self.pos, dtype=float),
+            np.asarray(self.vel, dtype=float),
+            np.asarray(self.q, dtype=float),
+            np.asarray(self.flags, dtype=np.int64),
+            np.asarray(self.dist_hat, dtype=float),
+            agent_pos_enu_m=np.asarray(self.agent, dtype=float),
+            rotor_radps=np.asarray(self.rotor, dtype=float),
+        )
 
 
 def simulate(

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple
 
+from protocol.named_values import FormAvd
 from vehicle_sim.autopilot import modes as autopilot
 from vehicle_sim.autopilot.modes import AutopilotParams, AutopilotState, Mode
 from vehicle_sim.core.control import Reference
@@ -66,6 +67,15 @@ class TickInfo(NamedTuple):
     avoiding: bool
     prohibited_vehicle: bool
     prohibited_obstacle: bool
+
+
+def form_avd(info: TickInfo) -> int:
+    """The FORM_AVD bits (protocol.named_values) of one tick's flags."""
+    return (
+        (FormAvd.AVOIDING if info.avoiding else 0)
+        | (FormAvd.NEAR_VEHICLE if info.prohibited_vehicle else 0)
+        | (FormAvd.NEAR_OBSTACLE if info.prohibited_obstacle else 0)
+    )
 
 
 def sense_obstacles(

@@ -223,7 +223,7 @@ def test_a_flying_vehicle_shrugs_off_100k_hostile_frames_and_zenoh_garbage(
     assert rss_after_kb - rss_warm_kb < 4_000, report
     # it kept flying exactly as without the fuzzing
     traj = np.load(out / "trajectory.npz")
-    ref = simulate(scn, "proposed").as_arrays(scn)
+    ref = simulate(scn, "proposed").trajectory(scn).arrays()
     assert np.array_equal(np.round(traj["t"] * 1000), np.round(ref["t"] * 1000))
     assert np.abs(traj["pos_enu_m"] - ref["pos_enu_m"]).max() < 1e-4
     # the hostile input was counted where it was refused

@@ -182,8 +182,8 @@ def test_plots_report_and_comparison_are_written(runs, scenario):
 
 def test_runs_are_deterministic():
     scn = load_scenario("paper-dynamic")
-    a = simulate(scn, "proposed", duration_s=20.0).as_arrays(scn)
-    b = simulate(scn, "proposed", duration_s=20.0).as_arrays(scn)
+    a = simulate(scn, "proposed", duration_s=20.0).trajectory(scn).arrays()
+    b = simulate(scn, "proposed", duration_s=20.0).trajectory(scn).arrays()
     for key in a:
         assert np.array_equal(a[key], b[key]), key
 
@@ -193,7 +193,7 @@ def test_a_scenario_without_obstacles_runs_and_records(tmp_path):
     from world.scenario import load_scenario_text
 
     scn = load_scenario_text(fleet_scenario_text(6, 3.0), tmp_path / "fleet.toml")
-    traj = simulate(scn, "proposed").as_arrays(scn)
+    traj = simulate(scn, "proposed").trajectory(scn).arrays()
     assert traj["pos_enu_m"].shape == (151, 6, 3)
     assert traj["obstacle_pos_enu_m"].shape == (151, 0, 3)
 

@@ -88,7 +88,7 @@ def test_lockstep_launch_reproduces_the_in_process_run_and_itself(tmp_path):
     _launch(scn_path, out)
     multi = np.load(out / "trajectory.npz")
     scn = load_scenario(str(scn_path))
-    ref = simulate(scn, "proposed").as_arrays(scn)
+    ref = simulate(scn, "proposed").trajectory(scn).arrays()
     assert np.array_equal(np.round(multi["t"] * 1000), np.round(ref["t"] * 1000))  # same samples
     assert np.abs(multi["pos_enu_m"] - ref["pos_enu_m"]).max() < 1e-4
     assert np.array_equal(multi["avoiding"], ref["avoiding"])
@@ -97,7 +97,7 @@ def test_lockstep_launch_reproduces_the_in_process_run_and_itself(tmp_path):
     from results.writer import metric_params
 
     ref["safety_distance_m"] = np.asarray(0.7)
-    expected = compute_metrics(ref, metric_params(scn))
+    expected = compute_metrics(ref, metric_params(scn)).as_dict()
     for key in (
         "avoidance_time_s",
         "max_avoidance_speed_mps",

@@ -360,5 +360,5 @@ def test_recorder_arrays_stay_finite_after_hostile_telemetry(seed: int) -> None:
                 msg.time_boot_ms = 20 * k
                 if telemetry_fault(msg) is None:
                     rec.add(vid, msg)
-    arrays = rec.arrays(scn)
+    arrays = rec.trajectory(scn).arrays()
     assert np.isfinite(arrays["pos_enu_m"]).all() and len(arrays["t"]) == 50

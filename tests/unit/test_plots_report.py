@@ -162,17 +162,25 @@ def test_a_failing_plot_is_named_and_the_others_are_drawn(tmp_path: Path) -> Non
     assert [p.name for p in paths] == [n for n in PLOT_FILE_NAMES if n != "view_3d.png"]
 
 
-def test_the_writer_keeps_the_results_when_the_plots_fail(tmp_path: Path) -> None:
+def test_the_writer_keeps_the_results_when_the_plots_fail(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     import json
 
-    from results.writer import write_outputs
+    from results import writer
+    from results.trajectory import Trajectory
     from world.scenario import load_scenario
 
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("no drawing today")
+
+    monkeypatch.setattr(writer, "write_plots", broken)
     scn = load_scenario("paper-dynamic")
-    traj = make_trajectory(n_samples=100)
-    traj["slot_enu_m"] = traj["slot_enu_m"][:, :2]  # the plots refuse this trajectory
+    traj = Trajectory.from_mapping(make_trajectory(n_samples=100))
     lines: list[str] = []
-    failed = write_outputs(tmp_path, scn, "proposed", traj, {"x_m": 1.0}, log=lines.append)
+    failed = writer.write_outputs(
+        tmp_path, scn, "proposed", traj, {"x_m": 1.0}, log=lines.append
+    )
     assert "plots" in failed and any("not written" in line for line in lines)
     assert json.loads((tmp_path / "metrics.json").read_text()) == {"x_m": 1.0}
     assert (tmp_path / "trajectory.npz").stat().st_size > 0

@@ -46,6 +46,7 @@ from protocol.mavlink import (
     AUTOPILOT_COMPID,
     mavlink2,
 )
+from protocol.named_values import DHAT_NAME, FORM_AVD_NAME
 from protocol.ports import PortPlan
 from protocol.session import client_config, open_session, use_single_worker_runtime
 from vehicle_sim.autopilot import commands as mav_commands
@@ -66,6 +67,7 @@ from vehicle_sim.onboard import (
     FormationInputs,
     OnboardConfig,
     OnboardState,
+    form_avd,
     onboard_config,
     vehicle_tick,
 )
@@ -467,11 +469,7 @@ class VehicleProcess(ClockLoops):
             self.tunables().autopilot,
             world_t_s=self.world_t_s,
         )
-        self.flags_since_sample |= (
-            int(info.avoiding)
-            | int(info.prohibited_vehicle) << 1
-            | int(info.prohibited_obstacle) << 2
-        )
+        self.flags_since_sample |= form_avd(info)
         body = self.state.vehicle.body
         if self.ap.mission is not ap_before.mission or self.ap.mode != ap_before.mode:
             self.services.after_change()
@@ -527,10 +525,10 @@ class VehicleProcess(ClockLoops):
                 if self.flags_since_sample:  # a sample without FORM_AVD has no flag set
                     batch.append(
                         m.MAVLink_named_value_int_message(
-                            t_ms, b"FORM_AVD", self.flags_since_sample
+                            t_ms, FORM_AVD_NAME.encode(), int(self.flags_since_sample)
                         )
                     )
-                batch.append(m.MAVLink_debug_vect_message(b"DHAT", t_ms * 1000, *dh))
+                batch.append(m.MAVLink_debug_vect_message(DHAT_NAME.encode(), t_ms * 1000, *dh))
                 self.flags_since_sample = 0
             if batch:
                 link.send_batch(batch)
