@@ -28,9 +28,12 @@ def autopilot_version(ctx: Context) -> Any:
     """The target's AUTOPILOT_VERSION (REQUEST_MESSAGE 148), asked once per run;
     None if it gave none."""
     if "autopilot_version" not in ctx.facts:
-        result, av = ctx.client.request_message(
-            m.MAVLINK_MSG_ID_AUTOPILOT_VERSION, "AUTOPILOT_VERSION"
-        )
+        try:
+            result, av = ctx.client.request_message(
+                m.MAVLINK_MSG_ID_AUTOPILOT_VERSION, "AUTOPILOT_VERSION"
+            )
+        except CheckError:  # not answered: the capabilities are unknown
+            result, av = m.MAV_RESULT_FAILED, None
         ctx.facts["autopilot_version"] = av if result == m.MAV_RESULT_ACCEPTED else None
     return ctx.facts["autopilot_version"]
 
