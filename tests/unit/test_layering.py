@@ -50,7 +50,6 @@ NOT_YET_SPLIT = {
     "gcs/station.py",
     "protocol/mavlink.py",
     "protocol/payloads.py",
-    "results/plots.py",
     "swarm_sitl/cli.py",
     "swarm_sitl/procs.py",
     "vehicle_sim/node/process.py",

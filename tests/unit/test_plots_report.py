@@ -291,7 +291,7 @@ def test_print_comparison_rich_renders_same_figures() -> None:
 
 
 def test_convex_hull_of_box_projection_is_its_square() -> None:
-    from results.plots import _convex_hull_2d
+    from results.plots.base import _convex_hull_2d
 
     hull = _convex_hull_2d(BOX_VERTICES_M[:, :2])
     assert sorted(map(tuple, hull.tolist())) == [(-0.5, -0.5), (-0.5, 0.5), (0.5, -0.5), (0.5, 0.5)]
@@ -301,7 +301,7 @@ def test_convex_hull_of_box_projection_is_its_square() -> None:
 
 
 def test_decimation_keeps_short_peaks() -> None:
-    from results.plots import MAX_POINTS_PER_SERIES, _decimate_envelope
+    from results.plots.base import MAX_POINTS_PER_SERIES, _decimate_envelope
 
     t_s = np.arange(50_001) / RATE_HZ
     y = np.sin(t_s)
