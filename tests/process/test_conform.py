@@ -182,3 +182,31 @@ def test_conform_against_a_vehicle_of_a_running_launch(tmp_path: Path) -> None:
     assert {k for k, v in lines.items() if v[0] == "N/A"} == FLIGHT, out
     assert all(v[0] == "PASS" for k, v in lines.items() if k not in FLIGHT), out
     assert code == 0, out
+
+
+def test_tcp_endpoint(tmp_path: Path) -> None:
+    """tcp:HOST:PORT (ArduPilot SITL's form): the heartbeat-only script as a TCP
+    server (mavutil tcpin), conform as the client."""
+    port = PortPlan(free_port_offset(1)).vehicle_api_remote(1)[1]
+    script = [
+        sys.executable,
+        str(ROOT / "tests" / "process" / "heartbeat_only.py"),
+        f"tcpin:127.0.0.1:{port}",
+        "5",
+    ]
+    with child_process(script, tmp_path / "hb.log"):
+        for _ in range(50):  # until the server listens
+            code, lines, out = conform(
+                f"tcp:127.0.0.1:{port}",
+                "--rule",
+                "heartbeat.present",
+                "--rule",
+                "heartbeat.content",
+                "--wait",
+                "5",
+            )
+            if "cannot connect" not in out:
+                break
+    assert code == 0, out
+    assert lines["heartbeat.present"] == ("PASS", "system 5 component 1, type 2, autopilot 12")
+    assert lines["heartbeat.content"][0] == "PASS", out
