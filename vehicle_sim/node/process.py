@@ -606,10 +606,11 @@ def run_vehicle_cli(
             return 0
         print(f"vehicle {vid}: cannot start: {exc}", flush=True)
         return 1
-    api = plan.vehicle_api_remote(vid)[1]
-    print(
-        f"vehicle {vid}: MAVLink 2 API link -> udp {plan.host}:{api} (MAVSDK: {plan.mavsdk_url(vid)}), "
-        f"ground-station link -> udp {plan.host}:{plan.gcs_port}"
+    api_host, api = plan.vehicle_api_remote(vid)
+    gcs_host, gcs_port = plan.vehicle_gcs_remote(vid)
+    print(  # where each link sends: --api-host and --gcs-host, not --host
+        f"vehicle {vid}: MAVLink 2 API link -> udp {api_host}:{api} (MAVSDK: {plan.mavsdk_url(vid)}), "
+        f"ground-station link -> udp {gcs_host}:{gcs_port}"
         + (f", zenoh {plan.zenoh_endpoint} fleet {fleet!r} ({clock_mode})" if fleet else ""),
         flush=True,
     )
