@@ -39,3 +39,5 @@ def fleet_scenario_text(n: int, duration_s: float) -> str:
     lines += ["[topology]", f"leader_weights = {leader}", "adjacency = [" + ", ".join(rows) + "]"]
     lines += ["[gains]", "beta = 3.0"]
     return "\n".join(lines) + "\n"
+
+
