@@ -183,9 +183,9 @@ def test_route_is_smooth_bounded_and_follows_the_polyline(
     poly = np.array(r.points_enu_m)
     bound = 2 * speed * (1.5 * 2 * speed / accel) / 8 + 1e-6
     assert max(_dist_to_polyline(q, poly) for q in p[::5]) <= bound
-    # each corner is passed close by
+    # each corner is passed close by (within the bound and half a sample's travel)
     for corner in poly[1:-1]:
-        assert np.linalg.norm(p - corner, axis=1).min() <= bound
+        assert np.linalg.norm(p - corner, axis=1).min() <= bound + 0.5 * speed * dt
 
 
 def _dist_to_polyline(q: np.ndarray, poly: np.ndarray) -> float:
