@@ -208,6 +208,14 @@ class PortPlan:
             seen[use.port] = use.role
 
 
+def offset_range() -> tuple[int, int]:
+    """The offsets (lowest, highest) for which every port of a plan of up to
+    MAX_VEHICLES vehicles, its web view shifted or not, stays in
+    PORT_MIN..PORT_MAX: what a command line's --port-offset accepts."""
+    ports = [u.port for u in PortPlan(0, shift_web=True).port_uses(MAX_VEHICLES)]
+    return PORT_MIN - min(ports), PORT_MAX - max(ports)
+
+
 def _bind_all(uses: Iterable[PortUse]) -> bool:
     import socket  # here, so that importing this module opens no socket machinery
 

@@ -17,6 +17,13 @@ With a key, a link's parser accepts a message only if
 Unsigned, wrongly signed and replayed messages come out of the parser as
 rejections, counted by kind in `SignedParser.rejected`.
 
+`allow_unsigned=True` (a vehicle's API link with `--api-unsigned-loopback`,
+for MAVSDK, which cannot sign) takes unsigned messages in as well, counted in
+`SignedParser.unsigned_accepted`; signed ones are checked as always, so a
+wrong signature or a replay is still refused, and what the link sends is still
+signed. Whoever can send to such a link can command the vehicle unsigned: the
+command line allows it only on a link bound to a loopback address.
+
 pymavlink's own check records a stream's timestamp before it compares the
 signature, so one forged frame with a far-future timestamp would lock out the
 genuine sender; `SignedParser` checks the signature first and only then moves
@@ -116,8 +123,11 @@ class SignedParser(mavlink2.MAVLink):
         compid: int,
         now_unix_s: Callable[[], float],
         link_id: int = 0,
+        allow_unsigned: bool = False,
     ) -> None:
         super().__init__(None, srcSystem=sysid, srcComponent=compid)
+        self.allow_unsigned = allow_unsigned
+        self.unsigned_accepted = 0
         self.robust_parsing = True
         self.now_unix_s = now_unix_s
         self._last_check_failed = False
@@ -133,8 +143,11 @@ class SignedParser(mavlink2.MAVLink):
         # failed; check_signature below has already counted the latter
         if self._last_check_failed:
             self._last_check_failed = False
-        else:
-            self.rejected["unsigned"] += 1
+            return False
+        if self.allow_unsigned:
+            self.unsigned_accepted += 1
+            return True
+        self.rejected["unsigned"] += 1
         return False
 
     def refresh_clock(self) -> None:
@@ -188,10 +201,12 @@ def make_parser(
     compid: int = 0,
     now_unix_s: Callable[[], float] | None = None,
     link_id: int = 0,
+    allow_unsigned: bool = False,
 ) -> mavlink2.MAVLink:
-    """A signing parser with a key, the plain robust parser without one."""
+    """A signing parser with a key (`allow_unsigned`: unsigned messages too),
+    the plain robust parser without one."""
     if key is None:
         return new_parser(sysid, compid)
     import time
 
-    return SignedParser(key, sysid, compid, now_unix_s or time.time, link_id)
+    return SignedParser(key, sysid, compid, now_unix_s or time.time, link_id, allow_unsigned)

@@ -1,38 +1,28 @@
 """The `swarm-sitl` command: one entry point, one subcommand per job.
 
 Bad input (a broken scenario or mesh, a signing key file that cannot be used,
-nonsense link settings) prints one line naming the file and the field and
-exits with status 2; no traceback.
+nonsense link settings, a value out of its range, a port in use) prints one
+line naming the file, the field or the port and exits with status 2; no
+traceback. The value types and their ranges are in swarm_sitl/cli_types.py,
+the port check in swarm_sitl/port_check.py.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import math
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from swarm_sitl import cli_types as ct
+from swarm_sitl.cli_types import InputError
 from world.scenario import ScenarioError, builtin_scenarios
 
 EXIT_BAD_INPUT = 2
-
-
-class InputError(Exception):
-    """Bad input found by a subcommand: one line, exit status 2."""
-
-
-def _duration(text: str) -> float:
-    """argparse type for --duration: a positive, finite number of seconds."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (value > 0.0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a positive, finite number of seconds: {text}")
-    return value
+_duration, _ipv4, _triple = ct.duration, ct.ipv4, ct.start_enu
+_probability, _milliseconds = ct.probability, ct.milliseconds
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -40,7 +30,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     from swarm_sitl.runner import run_one
 
-    out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-{args.method}"
+    out = _out_dir(args.out, Path("runs") / f"{Path(args.scenario).stem}-{args.method}")
     m = run_one(
         args.scenario,
         args.method,
@@ -70,7 +60,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_compare(args: argparse.Namespace) -> int:
     from swarm_sitl.runner import compare
 
-    out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-compare"
+    out = _out_dir(args.out, Path("runs") / f"{Path(args.scenario).stem}-compare")
     compare(args.scenario, out, plots=not args.no_plots)
     print(f"comparison written to {out}/comparison.md")
     return 0
@@ -89,49 +79,6 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         return 0
     print(f"unknown benchmark {args.what!r}", file=sys.stderr)
     return EXIT_BAD_INPUT
-
-
-def _ipv4(text: str) -> str:
-    """argparse type for --host / --gcs-host: a dotted IPv4 address."""
-    import ipaddress
-
-    try:
-        return str(ipaddress.IPv4Address(text))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an IPv4 address: {text!r}") from None
-
-
-def _triple(text: str) -> tuple[float, float, float]:
-    parts = text.split(",")
-    try:
-        vals = tuple(float(p) for p in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected three numbers x,y,z, got {text!r}") from None
-    if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
-        raise argparse.ArgumentTypeError(f"expected three finite numbers x,y,z, got {text!r}")
-    return vals  # type: ignore[return-value]
-
-
-def _probability(text: str) -> float:
-    """argparse type for --link-loss: a probability 0 <= p < 1."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not 0.0 <= value < 1.0:
-        raise argparse.ArgumentTypeError(f"must be at least 0 and below 1, got {text}")
-    return value
-
-
-def _milliseconds(text: str) -> float:
-    """argparse type for --link-delay-ms: a finite number of milliseconds >= 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (value >= 0.0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a finite number of ms >= 0, got {text}")
-    return value
 
 
 def _signing_key(args: argparse.Namespace) -> bytes | None:
@@ -166,10 +113,22 @@ def _add_signing_arg(p: argparse.ArgumentParser, who: str) -> None:
     )
 
 
+def _add_api_unsigned_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--api-unsigned-loopback",
+        action="store_true",
+        help="with --signing-key: the API link (MAVSDK's) also takes unsigned messages, "
+        "which MAVSDK needs (it cannot sign); allowed only on an API link bound to "
+        "127.0.0.1, so only this machine's processes reach it. It still signs what it "
+        "sends and refuses wrongly signed and replayed messages; the ground-station "
+        "link stays signed-only",
+    )
+
+
 def _add_link_args(p: argparse.ArgumentParser, who: str) -> None:
     p.add_argument(
         "--link-loss",
-        type=_probability,
+        type=ct.probability,
         default=0.0,
         metavar="P",
         help=f"drop each message {who} receives (zenoh and both MAVLink links) with "
@@ -177,17 +136,17 @@ def _add_link_args(p: argparse.ArgumentParser, who: str) -> None:
     )
     p.add_argument(
         "--link-delay-ms",
-        type=_milliseconds,
+        type=ct.milliseconds,
         default=0.0,
         metavar="D",
         help=f"deliver what {who} receives D ms late (real time only)",
     )
     p.add_argument(
         "--link-seed",
-        type=int,
+        type=ct.seed,
         default=0,
         metavar="S",
-        help="seed of the random drops (the same seed drops the same messages)",
+        help="seed of the random drops, 0..2**32-1 (the same seed drops the same messages)",
     )
 
 
@@ -195,6 +154,7 @@ def _cmd_vehicle(args: argparse.Namespace) -> int:
     from protocol.frames import Home
     from protocol.impair import Impairment
     from protocol.ports import PortPlan
+    from swarm_sitl.port_check import bind_failure, check_free, vehicle_ports
     from vehicle_sim.node.process import run_vehicle_cli
 
     key = _signing_key(args)
@@ -204,28 +164,57 @@ def _cmd_vehicle(args: argparse.Namespace) -> int:
         else None
     )
     home = Home(*args.home) if args.home else Home()
-    return run_vehicle_cli(
-        args.id,
-        PortPlan(
-            args.port_offset,
-            host=args.host,
-            gcs_host=args.gcs_host or "",
-            api_host=args.api_host or "",
-        ),
-        args.fleet,
-        args.clock,
-        args.speed,
-        home,
-        args.start,
-        signing_key=key,
-        impairment=impairment,
+    plan = PortPlan(
+        args.port_offset, host=args.host, gcs_host=args.gcs_host or "", api_host=args.api_host or ""
     )
+    _check_api_unsigned(args, plan.host, plan.vehicle_api_remote(args.id)[0])
+    ports = vehicle_ports(plan, args.id)
+    check_free(ports, "vehicle")
+    try:
+        return run_vehicle_cli(
+            args.id,
+            plan,
+            args.fleet,
+            args.clock,
+            args.speed,
+            home,
+            args.start,
+            signing_key=key,
+            impairment=impairment,
+            api_accepts_unsigned=args.api_unsigned_loopback,
+        )
+    except OSError as exc:  # bound meanwhile by another process (a race with the check)
+        error = bind_failure(ports, "vehicle", exc)
+        if error is None:
+            raise
+        raise error from None
+
+
+def _check_api_unsigned(args: argparse.Namespace, bind_host: str, send_host: str) -> None:
+    """--api-unsigned-loopback: with a key, and with an API link on loopback only."""
+    if not args.api_unsigned_loopback:
+        return
+    if args.signing_key is None:
+        raise InputError(
+            "--api-unsigned-loopback needs --signing-key (without a key every link "
+            "takes unsigned messages anyway)"
+        )
+    import ipaddress
+
+    for what, host in (("binds", bind_host), ("sends to", send_host)):
+        if not ipaddress.IPv4Address(host).is_loopback:
+            raise InputError(
+                f"--api-unsigned-loopback: the API link {what} {host}, not a loopback "
+                "address; unsigned messages are taken only on a link no other machine "
+                "can reach (--host and --api-host 127.0.0.1)"
+            )
 
 
 def _cmd_gcs(args: argparse.Namespace) -> int:
     import time
 
     from gcs.station import GroundStation, StationError
+    from gcs.status import STATUS_FILE, StatusFile
     from protocol.ports import PortPlan
     from protocol.session import use_single_worker_runtime
     from world.scenario import load_scenario
@@ -236,26 +225,37 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
     use_single_worker_runtime()
     key = _signing_key(args)
     scn = load_scenario(args.scenario)
-    out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-gcs"
+    out = _out_dir(args.out, Path("runs") / f"{Path(args.scenario).stem}-gcs")
     fleet = args.fleet or f"fleet{args.port_offset}"
-    gs = GroundStation(
-        scn, args.method, PortPlan(args.port_offset, host=args.host), fleet, out, signing_key=key
+    plan = _checked_plan(PortPlan(args.port_offset, host=args.host), scn.n_vehicles)
+    gs = _open_station(
+        plan, lambda: GroundStation(scn, args.method, plan, fleet, out, signing_key=key)
     )
     if key is not None:
         print("gcs: MAVLink 2 signing: all sent is signed, unsigned input refused", flush=True)
+    status = StatusFile(out / STATUS_FILE, args.clock, args.speed, scn.duration_s)
     web = _start_web(gs, args)
     t0 = time.perf_counter()
     try:
         with _gcs_progress(scn.duration_s, args.clock) as show:
+
+            def progress(t_s: float) -> None:
+                show(t_s)
+                status.progress(t_s)
+
             if args.clock == "lockstep":
-                gs.run_lockstep(progress=show)
+                gs.run_lockstep(progress=progress)
             else:
-                gs.run_realtime(args.speed, progress=show)
+                gs.run_realtime(args.speed, progress=progress)
+        status.phase("results")
         m = gs.write_results(time.perf_counter() - t0)
+        status.phase("done", results_written=True)
         _print_gcs_results(out, m, args.clock)
         if web is not None and args.keep_open:
+            status.phase("keep-open")
             web.keep_open()
     except StationError as exc:
+        status.phase("failed", reason=str(exc))
         print(f"swarm-sitl gcs: error: {exc}", file=sys.stderr)
         return 1
     finally:
@@ -263,6 +263,41 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
             web.close()
         gs.close()
     return 0
+
+
+def _out_dir(given: str | None, default: Path) -> Path:
+    """The output folder (created), or InputError naming why it cannot be."""
+    out = Path(given) if given else default
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{out}: cannot create the output folder ({exc.strerror})") from None
+    return out
+
+
+def _checked_plan(plan: Any, n_vehicles: int) -> Any:
+    """`plan` if its ports for `n_vehicles` are in range and distinct, else InputError."""
+    try:
+        plan.check(n_vehicles)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    return plan
+
+
+def _open_station(plan: Any, build: Callable[[], Any]) -> Any:
+    """`build()` (the ground station), its ports checked first: a port in use,
+    before or during the build, is one line."""
+    from swarm_sitl.port_check import bind_failure, check_free, station_ports
+
+    ports = station_ports(plan)
+    check_free(ports, "gcs")
+    try:
+        return build()
+    except Exception as exc:  # zenoh's listener or the MAVLink port, bound meanwhile
+        error = bind_failure(ports, "gcs", exc)
+        if error is None:
+            raise
+        raise error from None
 
 
 def _start_web(gs: Any, args: argparse.Namespace) -> Any:
@@ -352,6 +387,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
 
     out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-launch"
     _signing_key(args)  # refused here, before any process starts
+    _check_api_unsigned(args, "127.0.0.1", "127.0.0.1")  # a launch binds loopback
     key_file = Path(args.signing_key).resolve() if args.signing_key else None
     link: list[str] = []
     if _link_impaired(args):
@@ -367,6 +403,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         signing_key_file=key_file,
         link_args=link,
         link_seed=args.link_seed,
+        api_unsigned_loopback=args.api_unsigned_loopback,
     )
 
 
@@ -435,7 +472,7 @@ def _add_web_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--web-port",
-        type=int,
+        type=ct.tcp_port,
         help="TCP port of the browser view (default 8080; not shifted by --port-offset)",
     )
     p.add_argument("--no-web", action="store_true", help="no browser view")
@@ -477,6 +514,12 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+_PORT_OFFSET_HELP = (
+    f"shift every port by this much (protocol.ports; {int(ct.port_offset.lo)}.."
+    f"{int(ct.port_offset.hi)} keeps them all in 1024..65535)"
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="swarm-sitl",
@@ -488,7 +531,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", help="built-in name (paper-static, paper-dynamic) or .toml path")
     r.add_argument("--method", choices=("proposed", "apf"), default="proposed")
     r.add_argument("--out", help="output folder (default runs/SCENARIO-METHOD)")
-    r.add_argument("--duration", type=_duration, help="override the scenario's duration [s]")
+    r.add_argument("--duration", type=ct.duration, help="override the scenario's duration [s]")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run)
@@ -505,33 +548,38 @@ def build_parser() -> argparse.ArgumentParser:
     b.set_defaults(func=_cmd_bench)
 
     v = sub.add_parser("vehicle", help="one simulated quadrotor speaking MAVLink 2 over UDP")
-    v.add_argument("--id", type=int, required=True, help="vehicle id = MAVLink system id (1..244)")
     v.add_argument(
-        "--start", type=_triple, default=(0.0, 0.0, 0.0), help="start position x,y,z ENU m"
+        "--id", type=ct.vehicle_id, required=True, help="vehicle id = MAVLink system id (1..244)"
     )
-    v.add_argument("--home", type=_triple, help="geodetic origin lat,lon,alt (deg, deg, m)")
-    v.add_argument("--port-offset", type=int, default=0, help="shift every port (protocol.ports)")
+    v.add_argument(
+        "--start", type=ct.start_enu, default=(0.0, 0.0, 0.0), help="start position x,y,z ENU m"
+    )
+    v.add_argument("--home", type=ct.home, help="geodetic origin lat,lon,alt (deg, deg, m)")
+    v.add_argument("--port-offset", type=ct.port_offset, default=0, help=_PORT_OFFSET_HELP)
     v.add_argument(
         "--host",
-        type=_ipv4,
+        type=ct.ipv4,
         default="127.0.0.1",
         help="IPv4 address this vehicle binds (default 127.0.0.1)",
     )
     v.add_argument(
         "--gcs-host",
-        type=_ipv4,
+        type=ct.ipv4,
         help="IPv4 address of the ground station (its MAVLink port and zenoh router); "
         "default: --host",
     )
     v.add_argument(
         "--api-host",
-        type=_ipv4,
+        type=ct.ipv4,
         help="IPv4 address the API link (MAVSDK, MAVProxy) sends to; default: --host",
     )
-    v.add_argument("--fleet", help="zenoh fleet name; without it the vehicle flies alone")
+    v.add_argument(
+        "--fleet", type=ct.fleet, help="zenoh fleet name; without it the vehicle flies alone"
+    )
     v.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime")
-    v.add_argument("--speed", type=_duration, default=1.0, help="real-time factor (realtime clock)")
+    v.add_argument("--speed", type=ct.speed, default=1.0, help="real-time factor (realtime clock)")
     _add_signing_arg(v, "sign both links and accept only signed, fresh messages")
+    _add_api_unsigned_arg(v)
     _add_link_args(v, "the vehicle")
     v.set_defaults(func=_cmd_vehicle)
 
@@ -539,15 +587,15 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("scenario")
     g.add_argument("--method", choices=("proposed", "apf"), default="proposed")
     g.add_argument("--out", help="output folder (default runs/SCENARIO-gcs)")
-    g.add_argument("--port-offset", type=int, default=0)
+    g.add_argument("--port-offset", type=ct.port_offset, default=0, help=_PORT_OFFSET_HELP)
     g.add_argument(
         "--host",
-        type=_ipv4,
+        type=ct.ipv4,
         default="127.0.0.1",
         help="IPv4 address for the MAVLink port and the zenoh router (0.0.0.0: every "
         "interface, for vehicles on other hosts)",
     )
-    g.add_argument("--fleet")
+    g.add_argument("--fleet", type=ct.fleet, help="zenoh fleet name (default fleetP, P the offset)")
     g.add_argument(
         "--clock",
         choices=("realtime", "lockstep"),
@@ -555,12 +603,22 @@ def build_parser() -> argparse.ArgumentParser:
         help="realtime: the wall clock (x --speed), to watch and fly with; lockstep: "
         "deterministic, as fast as the processes go",
     )
-    g.add_argument("--speed", type=_duration, default=1.0)
+    g.add_argument("--speed", type=ct.speed, default=1.0, help="real-time factor")
     _add_signing_arg(g, "sign every command and accept only signed vehicle messages")
     _add_web_args(g)
     g.set_defaults(func=_cmd_gcs)
 
-    la = sub.add_parser("launch", help="ground station + one process per vehicle")
+    from swarm_sitl.launch import EXIT_STATUS_TEXT
+
+    la = sub.add_parser(
+        "launch",
+        help="ground station + one process per vehicle",
+        description="The ground station and one process per vehicle. A child that ends "
+        "early is named, with its signal or exit status and the mission time; after "
+        "the ground station's end the vehicles fly their own failsafes (hold, land, "
+        "disarm) before they are stopped.",
+        epilog=EXIT_STATUS_TEXT,
+    )
     la.add_argument("scenario")
     la.add_argument("--method", choices=("proposed", "apf"), default="proposed")
     la.add_argument(
@@ -570,16 +628,17 @@ def build_parser() -> argparse.ArgumentParser:
         help="realtime: the wall clock (x --speed), to watch and fly with; lockstep: "
         "deterministic, as fast as the processes go",
     )
-    la.add_argument("--speed", type=_duration, default=1.0)
+    la.add_argument("--speed", type=ct.speed, default=1.0, help="real-time factor")
     la.add_argument("--out", help="output folder (default runs/SCENARIO-launch)")
-    la.add_argument("--port-offset", type=int, default=0)
+    la.add_argument("--port-offset", type=ct.port_offset, default=0, help=_PORT_OFFSET_HELP)
     _add_signing_arg(la, "the ground station and every vehicle sign and require signatures")
+    _add_api_unsigned_arg(la)
     _add_link_args(la, "every vehicle (seed S + vehicle id)")
     _add_web_args(la)
     la.set_defaults(func=_cmd_launch)
 
     kg = sub.add_parser("keygen", help="write a new MAVLink 2 signing key file (mode 600)")
-    kg.add_argument("file", type=Path, help="the key file to create (never overwritten)")
+    kg.add_argument("file", type=ct.new_file, help="the key file to create (never overwritten)")
     kg.add_argument(
         "--from-passphrase",
         action="store_true",
@@ -596,8 +655,10 @@ def build_parser() -> argparse.ArgumentParser:
         "(default: the built-in named in metrics.json, if any)",
     )
     rp.add_argument("--web-host", default="127.0.0.1")
-    rp.add_argument("--web-port", type=int, help="TCP port (default 8080)")
-    rp.add_argument("--speed", type=_duration, default=1.0, help="playback speed (x real time)")
+    rp.add_argument("--web-port", type=ct.tcp_port, help="TCP port (default 8080)")
+    rp.add_argument(
+        "--speed", type=ct.playback_speed, default=1.0, help="playback speed (x real time)"
+    )
     rp.set_defaults(func=_cmd_replay)
 
     s = sub.add_parser("scenarios", help="list the built-in scenarios")

@@ -40,22 +40,27 @@ class UdpMavLink:
         signing_key: bytes | None = None,
         link_id: int = 0,
         impairment: Impairment | None = None,
+        accept_unsigned: bool = False,
     ) -> None:
         """With `signing_key`, everything sent is signed (MAVLink 2 link id
-        `link_id`) and only messages signed with that key are taken in.
-        `impairment` drops and delays incoming datagrams (protocol.impair)."""
+        `link_id`) and only messages signed with that key are taken in
+        (`accept_unsigned`: unsigned ones too, protocol.signing).
+        `impairment` drops and delays incoming datagrams (protocol.impair).
+        The port is bound without SO_REUSEADDR: a second process on the same
+        port (a vehicle started twice) is refused, not given half the traffic."""
         self._line: DelayLine[tuple[bytes, tuple[str, int]]] | None = (
             DelayLine(impairment) if impairment is not None and impairment.active else None
         )
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
         self.sock.bind(local)
         self.sock.setblocking(False)
         self.remote = remote
         # the configured remote plus the few addresses that talked to us last
         self.peers: list[tuple[str, int]] = [remote]
-        self.mav = make_parser(signing_key, sysid, compid, link_id=link_id)
+        self.mav = make_parser(
+            signing_key, sysid, compid, link_id=link_id, allow_unsigned=accept_unsigned
+        )
         self.bad_datagrams = 0
         self.sent = 0
 
@@ -70,6 +75,11 @@ class UdpMavLink:
     def signing_rejections(self) -> dict[str, int]:
         """Messages refused for signing, by kind (empty without a key)."""
         return dict(self.mav.rejected) if isinstance(self.mav, SignedParser) else {}
+
+    @property
+    def unsigned_accepted(self) -> int:
+        """Unsigned messages taken in on a signing link that accepts them."""
+        return self.mav.unsigned_accepted if isinstance(self.mav, SignedParser) else 0
 
     def send(self, msg: Any) -> None:
         self._sendto(pack(self.mav, msg))

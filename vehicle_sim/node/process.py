@@ -31,6 +31,7 @@ another system or component are dropped and counted.
 from __future__ import annotations
 
 import collections
+import errno
 import math
 import select
 import signal
@@ -97,6 +98,9 @@ class VehicleProcess(ClockLoops):
     signing_key: bytes | None = None
     """MAVLink 2 signing (protocol.signing): both links sign what they send
     (link ids 0 and 1) and take in only fresh messages signed with this key."""
+    api_accepts_unsigned: bool = False
+    """With a key: the API link takes unsigned messages too (for MAVSDK; the
+    command line allows it on a loopback-bound link only)."""
     impairment: Impairment | None = None
     """Loss and delay of what this vehicle receives (protocol.impair), applied
     independently to the zenoh mailbox and each MAVLink link (random streams
@@ -131,6 +135,7 @@ class VehicleProcess(ClockLoops):
                 signing_key=self.signing_key,
                 link_id=index,
                 impairment=self.impairments[1 + index],
+                accept_unsigned=self.api_accepts_unsigned and index == 0,
             )
             for index, (local, remote) in enumerate(
                 (
@@ -537,7 +542,10 @@ def run_vehicle_cli(
     start_enu_m: tuple[float, float, float],
     signing_key: bytes | None = None,
     impairment: Impairment | None = None,
+    api_accepts_unsigned: bool = False,
 ) -> int:
+    """Run one vehicle until SIGTERM/SIGINT. A port already in use raises the
+    OSError (the command line names the port and its holder)."""
     stop = {"flag": False}
 
     def on_signal(signum: int, frame: object) -> None:
@@ -559,10 +567,13 @@ def run_vehicle_cli(
             should_stop=lambda: stop["flag"],
             signing_key=signing_key,
             impairment=impairment,
+            api_accepts_unsigned=api_accepts_unsigned,
         )
     except Exception as exc:  # zenoh refused, or stopped while waiting for the router
         if stop["flag"]:
             return 0
+        if isinstance(exc, OSError) and exc.errno == errno.EADDRINUSE:
+            raise
         print(f"vehicle {vid}: cannot start: {exc}", flush=True)
         return 1
     api = plan.vehicle_api_remote(vid)[1]
@@ -572,7 +583,13 @@ def run_vehicle_cli(
         + (f", zenoh {plan.zenoh_endpoint} fleet {fleet!r} ({clock_mode})" if fleet else ""),
         flush=True,
     )
-    if signing_key is not None:
+    if signing_key is not None and api_accepts_unsigned:
+        print(
+            f"vehicle {vid}: MAVLink 2 signing required on the ground-station link; the API "
+            f"link (loopback) also takes unsigned messages (--api-unsigned-loopback)",
+            flush=True,
+        )
+    elif signing_key is not None:
         print(f"vehicle {vid}: MAVLink 2 signing required on both links", flush=True)
     if impairment is not None and impairment.active:
         print(
@@ -594,6 +611,11 @@ def run_vehicle_cli(
             f"rejected payloads {rejected}; ignored MAVLink for "
             f"other systems {proc.ignored_other_target}"
             + (f"; signing rejections {proc.signing_rejections()}" if signing_key else "")
+            + (
+                f"; unsigned accepted on the API link {proc.links[0].unsigned_accepted}"
+                if signing_key and api_accepts_unsigned
+                else ""
+            )
             + _impairment_summary(proc.impairments),
             flush=True,
         )
