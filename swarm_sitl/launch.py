@@ -260,7 +260,16 @@ class _Run:
         self, sup: Supervisor, vids: list[int], st: StationStatus | None, wait_s: float
     ) -> None:
         """Until every vehicle in `vids` is down (or has ended), or `wait_s` passed."""
-        deadline = time.monotonic() + wait_s
+        t_end = time.monotonic()
+        deadline = t_end + wait_s
+
+        def at() -> str:
+            now = time.monotonic()
+            t = st.mission_time_at(now) if st is not None and st.mission_t0_mono_s else None
+            if t is not None:
+                return f"at mission t = {t:.1f} s"
+            return f"{now - t_end:.1f} s after the ground station's end"
+
         key = load_key(self.key_file) if self.key_file is not None else None
         try:
             watch = GroundWatch(self.plan, self.scn.n_vehicles, key, self.out / "tlogs")
@@ -279,7 +288,7 @@ class _Run:
                 for name, code in sup.poll():
                     vid = int(name.split("-")[1])
                     pending.discard(vid)
-                    _say(f"vehicle {vid} {exit_words(code)} {when(st, self.scn.duration_s)}")
+                    _say(f"vehicle {vid} {exit_words(code)} {at()}")
                 for vid in sorted(pending):
                     seen = watch.seen.get(vid)
                     if seen is not None and seen.armed:
@@ -291,7 +300,7 @@ class _Run:
                             if vid in armed_seen
                             else "on the ground, disarmed"
                         )
-                        _say(f"vehicle {vid} {how} {when(st, self.scn.duration_s)}")
+                        _say(f"vehicle {vid} {how} {at()}")
                 if time.monotonic() > deadline:
                     for vid in sorted(pending):
                         _say(
