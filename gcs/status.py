@@ -2,8 +2,9 @@
 
 The launcher reads it when its ground station ends, to say at what mission time
 that happened and whether the results were written (swarm_sitl/launch.py). The
-station writes it at each change of phase and about once a second of wall time
-during the mission, atomically (a temporary file renamed over the old one), so
+station writes it at each change of phase and at each second of mission time
+(at most every WRITE_PERIOD_S of wall time: a fast lockstep or --speed),
+atomically (a temporary file renamed over the old one), so
 a reader never sees half a file, even of a station killed mid-write:
 
     {"pid": 1234, "phase": "mission", "clock": "realtime", "speed": 1.0,
@@ -31,7 +32,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 STATUS_FILE = "station.json"
-WRITE_PERIOD_S = 1.0
+WRITE_PERIOD_S = 0.05
 PHASES = ("starting", "mission", "results", "done", "keep-open", "failed")
 
 

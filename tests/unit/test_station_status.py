@@ -44,10 +44,10 @@ def test_the_status_file_follows_the_phases_and_tells_the_mission_time(tmp_path:
     assert got is not None and got.phase == "mission"
     assert got.mission_t0_mono_s == pytest.approx(1007.0)
     assert got.mission_time_at(1012.5) == pytest.approx(11.0)
-    mono.t = 1010.4
-    sf.progress(6.8)  # within WRITE_PERIOD_S: not written
+    mono.t = 1010.01
+    sf.progress(6.02)  # within WRITE_PERIOD_S: not written
     assert read_status(path) == got
-    mono.t = 1011.1
+    mono.t = 1010.6
     sf.progress(8.2)
     assert read_status(path).mission_t_s == pytest.approx(8.2)  # type: ignore[union-attr]
     sf.phase("results")
