@@ -159,7 +159,8 @@ def test_killing_the_launcher_leaves_no_child_process(tmp_path, signum):
     os.kill(proc.pid, signum)
     proc.wait(timeout=15)
     stopped_s = time.monotonic() - t0
-    assert proc.returncode == (130 if signum == signal.SIGINT else 0)
+    # stopped before the mission completed: 128 + the signal (130 Ctrl-C, 143 SIGTERM)
+    assert proc.returncode == 128 + signum
     assert stopped_s < 6.0
     leftover = _processes_with(marker)
     assert leftover == [], f"left behind: {leftover}"

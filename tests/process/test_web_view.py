@@ -358,7 +358,8 @@ def test_live_view_in_chromium_shows_the_fleet_and_lands_all(tmp_path: Path) -> 
     finally:
         listener.close()
         _stop(proc)
-    assert proc.returncode == 0, "".join(out.lines)
+    # stopped (SIGTERM) before its 900 s mission completed: not 0 (swarm_sitl/launch.py)
+    assert proc.returncode == 128 + signal.SIGTERM, "".join(out.lines)
 
 
 # --- end to end: replay ------------------------------------------------------------
