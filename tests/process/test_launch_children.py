@@ -25,12 +25,12 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 from sitl import pid_of, start_launch
 
-from protocol.mavlink import decode_px4_custom_mode, mavlink2
+from protocol.mavlink import FORMATION_MODE, decode_px4_custom_mode, mavlink2
 from protocol.ports import free_port_offset
 from world.fleets import fleet_scenario_text
 
 m = mavlink2
-MISSION, HOLD, LAND = (4, 4), (4, 3), (4, 6)
+HOLD, LAND = (4, 3), (4, 6)
 
 
 class Lines:
@@ -141,7 +141,8 @@ def test_a_killed_ground_station_is_named_and_the_vehicles_land_on_their_failsaf
         # the tlog goes on past the station's death: formation, Hold, Land, disarmed on the ground
         states, landed = _tlog_states(out / "tlogs" / f"vehicle-{vid}.tlog")
         modes = [mode for _, mode in states]
-        assert modes.index(MISSION) < modes.index(HOLD, modes.index(MISSION)) < modes.index(LAND)
+        flying = modes.index(FORMATION_MODE)
+        assert flying < modes.index(HOLD, flying) < modes.index(LAND, flying), states
         assert states[-1][0] is False and landed == m.MAV_LANDED_STATE_ON_GROUND, states
         log = (out / "logs" / f"vehicle-{vid}.log").read_text()
         assert f"vehicle {vid}: stopped at t = " in log  # stopped by the launcher, log kept
