@@ -101,6 +101,13 @@ def _all(
     tw._wait_until(check, timeout_s, what, step_s=0.2)
 
 
+def _modes_since(listener: tw.ApiListener, vid: int, t0: float) -> list[tuple[int, int]]:
+    """The modes of vehicle `vid`'s heartbeats since `t0`, repeats folded."""
+    with listener.lock:
+        modes = [mode for t, _, mode in listener.beats.get(vid, []) if t > t0]
+    return [x for i, x in enumerate(modes) if i == 0 or modes[i - 1] != x]
+
+
 def _click(page: Any, name: str) -> None:
     """Press a button once it is shown and enabled. The click event is
     dispatched on the button itself rather than at screen coordinates: on two
@@ -144,20 +151,21 @@ def test_every_command_button_acts_on_a_fleet_on_the_ground(tmp_path: Path) -> N
 
             _click(page, "Arm all")
             _all(listener, vids, lambda v, armed, mode: armed, "every vehicle armed", 20)
+            clicked = time.monotonic()
             _click(page, "Take off")  # within COM_DISARM_PRFLT (10 s) of arming
-            _all(
-                listener,
-                vids,
-                lambda v, armed, mode: armed and mode in (TAKEOFF, HOLD),
-                "Takeoff",
+            tw._wait_until(
+                lambda: all(TAKEOFF in _modes_since(listener, v, clicked) for v in vids),
                 20,
+                "every vehicle in Takeoff",
             )
-            _all(
-                listener, vids, lambda v, armed, mode: armed and mode == HOLD, "Hold after takeoff"
-            )
-            with listener.lock:
-                heights = [listener.pos[v][2] for v in vids]
-            assert np.allclose(heights, 2.5, atol=0.15), heights  # MIS_TAKEOFF_ALT
+
+            def hovering() -> bool:
+                with listener.lock:
+                    heights = [listener.pos[v][2] for v in vids]
+                held = all(_modes_since(listener, v, clicked)[-1:] == [HOLD] for v in vids)
+                return held and bool(np.allclose(heights, 2.5, atol=0.15))  # MIS_TAKEOFF_ALT
+
+            tw._wait_until(hovering, STEP_S, "Hold at 2.5 m after the takeoff")
 
             _click(page, "Start formation")
             _all(
