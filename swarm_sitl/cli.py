@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from swarm_sitl import cli_types as ct
+from swarm_sitl.cli_checks import check_api_unsigned, checked_plan, out_dir
 from swarm_sitl.cli_types import InputError
 from world.scenario import ScenarioError, builtin_scenarios
 
@@ -30,7 +31,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     from swarm_sitl.runner import run_one
 
-    out = _out_dir(args.out, Path("runs") / f"{Path(args.scenario).stem}-{args.method}")
+    out = out_dir(args.out, Path("runs") / f"{Path(args.scenario).stem}-{args.method}")
     m = run_one(
         args.scenario,
         args.method,
@@ -60,7 +61,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_compare(args: argparse.Namespace) -> int:
     from swarm_sitl.runner import compare
 
-    out = _out_dir(args.out, Path("runs") / f"{Path(args.scenario).stem}-compare")
+    out = out_dir(args.out, Path("runs") / f"{Path(args.scenario).stem}-compare")
     compare(args.scenario, out, plots=not args.no_plots)
     print(f"comparison written to {out}/comparison.md")
     return 0
@@ -154,7 +155,7 @@ def _cmd_vehicle(args: argparse.Namespace) -> int:
     from protocol.frames import Home
     from protocol.impair import Impairment
     from protocol.ports import PortPlan
-    from swarm_sitl.port_check import bind_failure, check_free, vehicle_ports
+    from swarm_sitl.port_check import bound_checked, vehicle_ports
     from vehicle_sim.node.process import run_vehicle_cli
 
     key = _signing_key(args)
@@ -167,11 +168,12 @@ def _cmd_vehicle(args: argparse.Namespace) -> int:
     plan = PortPlan(
         args.port_offset, host=args.host, gcs_host=args.gcs_host or "", api_host=args.api_host or ""
     )
-    _check_api_unsigned(args, plan.host, plan.vehicle_api_remote(args.id)[0])
-    ports = vehicle_ports(plan, args.id)
-    check_free(ports, "vehicle")
-    try:
-        return run_vehicle_cli(
+    api_host = plan.vehicle_api_remote(args.id)[0]
+    check_api_unsigned(args.api_unsigned_loopback, key is not None, plan.host, api_host)
+    return bound_checked(
+        vehicle_ports(plan, args.id),
+        "vehicle",
+        lambda: run_vehicle_cli(
             args.id,
             plan,
             args.fleet,
@@ -182,32 +184,8 @@ def _cmd_vehicle(args: argparse.Namespace) -> int:
             signing_key=key,
             impairment=impairment,
             api_accepts_unsigned=args.api_unsigned_loopback,
-        )
-    except OSError as exc:  # bound meanwhile by another process (a race with the check)
-        error = bind_failure(ports, "vehicle", exc)
-        if error is None:
-            raise
-        raise error from None
-
-
-def _check_api_unsigned(args: argparse.Namespace, bind_host: str, send_host: str) -> None:
-    """--api-unsigned-loopback: with a key, and with an API link on loopback only."""
-    if not args.api_unsigned_loopback:
-        return
-    if args.signing_key is None:
-        raise InputError(
-            "--api-unsigned-loopback needs --signing-key (without a key every link "
-            "takes unsigned messages anyway)"
-        )
-    import ipaddress
-
-    for what, host in (("binds", bind_host), ("sends to", send_host)):
-        if not ipaddress.IPv4Address(host).is_loopback:
-            raise InputError(
-                f"--api-unsigned-loopback: the API link {what} {host}, not a loopback "
-                "address; unsigned messages are taken only on a link no other machine "
-                "can reach (--host and --api-host 127.0.0.1)"
-            )
+        ),
+    )
 
 
 def _cmd_gcs(args: argparse.Namespace) -> int:
@@ -217,6 +195,7 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
     from gcs.status import STATUS_FILE, StatusFile
     from protocol.ports import PortPlan
     from protocol.session import use_single_worker_runtime
+    from swarm_sitl.port_check import bound_checked, station_ports
     from world.scenario import load_scenario
 
     # the router's work is many small samples: one worker thread keeps its
@@ -225,11 +204,13 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
     use_single_worker_runtime()
     key = _signing_key(args)
     scn = load_scenario(args.scenario)
-    out = _out_dir(args.out, Path("runs") / f"{Path(args.scenario).stem}-gcs")
+    out = out_dir(args.out, Path("runs") / f"{Path(args.scenario).stem}-gcs")
     fleet = args.fleet or f"fleet{args.port_offset}"
-    plan = _checked_plan(PortPlan(args.port_offset, host=args.host), scn.n_vehicles)
-    gs = _open_station(
-        plan, lambda: GroundStation(scn, args.method, plan, fleet, out, signing_key=key)
+    plan = checked_plan(PortPlan(args.port_offset, host=args.host), scn.n_vehicles)
+    gs = bound_checked(
+        station_ports(plan),
+        "gcs",
+        lambda: GroundStation(scn, args.method, plan, fleet, out, signing_key=key),
     )
     if key is not None:
         print("gcs: MAVLink 2 signing: all sent is signed, unsigned input refused", flush=True)
@@ -263,41 +244,6 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
             web.close()
         gs.close()
     return 0
-
-
-def _out_dir(given: str | None, default: Path) -> Path:
-    """The output folder (created), or InputError naming why it cannot be."""
-    out = Path(given) if given else default
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"{out}: cannot create the output folder ({exc.strerror})") from None
-    return out
-
-
-def _checked_plan(plan: Any, n_vehicles: int) -> Any:
-    """`plan` if its ports for `n_vehicles` are in range and distinct, else InputError."""
-    try:
-        plan.check(n_vehicles)
-    except ValueError as exc:
-        raise InputError(str(exc)) from None
-    return plan
-
-
-def _open_station(plan: Any, build: Callable[[], Any]) -> Any:
-    """`build()` (the ground station), its ports checked first: a port in use,
-    before or during the build, is one line."""
-    from swarm_sitl.port_check import bind_failure, check_free, station_ports
-
-    ports = station_ports(plan)
-    check_free(ports, "gcs")
-    try:
-        return build()
-    except Exception as exc:  # zenoh's listener or the MAVLink port, bound meanwhile
-        error = bind_failure(ports, "gcs", exc)
-        if error is None:
-            raise
-        raise error from None
 
 
 def _start_web(gs: Any, args: argparse.Namespace) -> Any:
@@ -387,7 +333,10 @@ def _cmd_launch(args: argparse.Namespace) -> int:
 
     out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-launch"
     _signing_key(args)  # refused here, before any process starts
-    _check_api_unsigned(args, "127.0.0.1", "127.0.0.1")  # a launch binds loopback
+    # a launch binds loopback
+    check_api_unsigned(
+        args.api_unsigned_loopback, args.signing_key is not None, "127.0.0.1", "127.0.0.1"
+    )
     key_file = Path(args.signing_key).resolve() if args.signing_key else None
     link: list[str] = []
     if _link_impaired(args):

@@ -37,7 +37,7 @@ from pathlib import Path
 from gcs.status import STATUS_FILE, StationStatus, read_status
 from protocol.ports import PortPlan
 from protocol.signing import load_key
-from swarm_sitl.cli_types import InputError
+from swarm_sitl.cli_checks import checked_plan, out_dir
 from swarm_sitl.ground_watch import GroundWatch, failsafe_wait_s
 from swarm_sitl.port_check import check_free, launch_ports
 from swarm_sitl.procs import Child, ChildSpec, StopRequested, Supervisor, install_signal_handlers
@@ -126,18 +126,12 @@ def launch(
     the ground station and every vehicle (`api_unsigned_loopback`: the vehicles'
     --api-unsigned-loopback). link_args: the vehicles' impairment flags
     (--link-loss, --link-delay-ms), with --link-seed link_seed + id.
-    InputError (exit status 2) for a start-up mistake, before any child starts."""
+    swarm_sitl.cli_types.InputError (exit status 2) for a start-up mistake, before
+    any child starts."""
     scn = load_scenario(scenario)
-    plan = PortPlan(port_offset)
-    try:
-        plan.check(scn.n_vehicles)
-    except ValueError as exc:
-        raise InputError(str(exc)) from None
+    plan = checked_plan(PortPlan(port_offset), scn.n_vehicles)
     check_free(launch_ports(plan, scn.n_vehicles), "launch", (plan, scn.n_vehicles))
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"{out}: cannot create the output folder ({exc.strerror})") from None
+    out = out_dir(str(out), out)
     status_path = out / STATUS_FILE
     status_path.unlink(missing_ok=True)  # an earlier run's
     fleet = fleet or f"fleet{port_offset}"

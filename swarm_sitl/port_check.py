@@ -25,13 +25,15 @@ from __future__ import annotations
 import errno
 import os
 import socket
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 from protocol.ports import DEFAULT_OFFSET_CANDIDATES, PortPlan, PortUse
 from swarm_sitl.cli_types import InputError
 
+T = TypeVar("T")
 PROC = Path("/proc")
 TCP_LISTEN = "0A"
 COMMAND_CHARS = 100
@@ -223,3 +225,16 @@ def bind_failure(uses: Sequence[PortUse], command: str, exc: BaseException) -> I
         f"a port was in use when binding ({text.splitlines()[0] if text else 'address in use'}); "
         f"pick other ports with --port-offset N (see swarm-sitl {command} --help)"
     )
+
+
+def bound_checked(uses: Sequence[PortUse], command: str, build: Callable[[], T]) -> T:
+    """`build()` (what binds `uses`), the ports checked first: a port in use,
+    before or during the build (a race), is one InputError line."""
+    check_free(uses, command)
+    try:
+        return build()
+    except Exception as exc:  # zenoh's listener or a UDP port, bound meanwhile
+        error = bind_failure(uses, command, exc)
+        if error is None:
+            raise
+        raise error from None
