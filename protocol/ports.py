@@ -26,9 +26,10 @@ that, a vehicle link must also answer the address it last heard from, not only i
 configured remote. `mavproxy_fleet_master` listens on the ground-station port
 instead and sees every vehicle (a ground station must not run on that port then).
 
-Pure except `free_port_offset`, the one function of the pure `protocol` modules that
-opens sockets: it binds (and at once closes) test sockets to find an offset free
-right now.
+Pure except `first_unbindable` and `free_port_offset`, the functions of the
+pure `protocol` modules that open sockets: they bind (and at once close) test
+sockets, to find an offset free right now, or the port of a plan that is not
+(swarm_sitl/port_check.py names it and its holder).
 """
 
 from __future__ import annotations
@@ -216,7 +217,11 @@ def offset_range() -> tuple[int, int]:
     return PORT_MIN - min(ports), PORT_MAX - max(ports)
 
 
-def _bind_all(uses: Iterable[PortUse]) -> bool:
+def first_unbindable(uses: Iterable[PortUse]) -> tuple[PortUse, OSError] | None:
+    """Bind a test socket on every port of `uses` (the address and protocol its
+    user binds; all held at once, then closed): the first that fails, with why,
+    or None when all bound. TCP sockets set SO_REUSEADDR, as a server does (a
+    listener in TIME_WAIT does not block it); UDP ones do not, as our links do not."""
     import socket  # here, so that importing this module opens no socket machinery
 
     held: list[socket.socket] = []
@@ -226,13 +231,12 @@ def _bind_all(uses: Iterable[PortUse]) -> bool:
             s = socket.socket(socket.AF_INET, kind)
             held.append(s)
             if use.proto == "tcp":
-                # a listener in TIME_WAIT does not block a new server that sets it too
                 s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             try:
                 s.bind((use.bind_host, use.port))
-            except OSError:
-                return False
-        return True
+            except OSError as exc:
+                return use, exc
+        return None
     finally:
         for s in held:
             s.close()
@@ -264,7 +268,7 @@ def free_port_offset(
     for offset in order:
         plan = PortPlan(offset, host, shift_web=shift_web)
         plan.check(n_vehicles)
-        if _bind_all(plan.port_uses(n_vehicles)):
+        if first_unbindable(plan.port_uses(n_vehicles)) is None:
             return offset
     raise RuntimeError(
         f"no free port offset for {n_vehicles} vehicles among {len(order)} candidates"

@@ -24,13 +24,12 @@ from __future__ import annotations
 
 import errno
 import os
-import socket
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TypeVar
 
-from protocol.ports import DEFAULT_OFFSET_CANDIDATES, PortPlan, PortUse
+from protocol.ports import DEFAULT_OFFSET_CANDIDATES, PortPlan, PortUse, first_unbindable
 from swarm_sitl.cli_types import InputError
 
 T = TypeVar("T")
@@ -82,26 +81,6 @@ def launch_ports(plan: PortPlan, n_vehicles: int) -> list[PortUse]:
     for vid in range(1, n_vehicles + 1):
         uses += vehicle_ports(plan, vid)
     return uses
-
-
-def first_unbindable(uses: Iterable[PortUse]) -> tuple[PortUse, OSError] | None:
-    """Bind every port (all held at once, then released); the first that fails."""
-    held: list[socket.socket] = []
-    try:
-        for use in uses:
-            kind = socket.SOCK_DGRAM if use.proto == "udp" else socket.SOCK_STREAM
-            s = socket.socket(socket.AF_INET, kind)
-            held.append(s)
-            if use.proto == "tcp":  # as a server does: TIME_WAIT does not block it
-                s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            try:
-                s.bind((use.bind_host, use.port))
-            except OSError as exc:
-                return use, exc
-        return None
-    finally:
-        for s in held:
-            s.close()
 
 
 def socket_inodes(table: str, port: int, tcp: bool) -> set[int]:
