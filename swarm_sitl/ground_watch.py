@@ -49,6 +49,8 @@ class VehicleSeen:
     landed_state: int | None = None
     custom_mode: int = 0
     heard_s: float = -1e9
+    flew: bool = False
+    """Seen in the air (or taking off, or landing) during the watch."""
 
     @property
     def down(self) -> bool:
@@ -102,6 +104,7 @@ class GroundWatch:
             v.heard_s = now
         elif kind == "EXTENDED_SYS_STATE":
             v.landed_state = msg.landed_state
+            v.flew = v.flew or msg.landed_state != m.MAV_LANDED_STATE_ON_GROUND
         if self.tlog_dir is not None:
             w = self.tlogs.get(vid)
             if w is None:

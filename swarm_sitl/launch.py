@@ -274,7 +274,6 @@ class _Run:
             )
             return
         pending = set(vids)
-        armed_seen: set[int] = set()
         try:
             while pending:
                 watch.poll(0.1)
@@ -284,16 +283,10 @@ class _Run:
                     pending.discard(vid)
                     _say(f"vehicle {vid} {exit_words(code)} {at()}")
                 for vid in sorted(pending):
-                    seen = watch.seen.get(vid)
-                    if seen is not None and seen.armed:
-                        armed_seen.add(vid)
                     if watch.down(vid):
                         pending.discard(vid)
-                        how = (
-                            "landed and disarmed"
-                            if vid in armed_seen
-                            else "on the ground, disarmed"
-                        )
+                        flew = watch.seen[vid].flew
+                        how = "landed and disarmed" if flew else "disarmed on the ground"
                         _say(f"vehicle {vid} {how} {at()}")
                 if time.monotonic() > deadline:
                     for vid in sorted(pending):
