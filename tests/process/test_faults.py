@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import threading
@@ -73,6 +74,13 @@ def test_a_killed_vehicle_is_marked_lost_and_the_others_fly_on(tmp_path: Path) -
             launch.send_signal(signal.SIGTERM)
             launch.wait(timeout=30)
     print(lines.text())
+    # the launcher names the death and its mission time; the station completed
+    # and wrote its results, so the launch exits 0 (swarm_sitl/launch.py)
+    assert re.search(
+        r"launch: vehicle 2 killed by SIGKILL at mission t = [0-9.]+ s; the ground station "
+        r"carries on with 3 vehicles",
+        lines.text(),
+    ), lines.text()
     assert launch.returncode == 0, lines.text()
     # the heartbeat timeout is 3 s; the rest is one loop period of slack
     assert noticed_at - killed_at < 4.0
