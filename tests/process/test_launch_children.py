@@ -23,7 +23,7 @@ import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
-from sitl import pid_of, start_launch
+from sitl import pid_of, start_launch, stop_process
 
 from protocol.mavlink import FORMATION_MODE, decode_px4_custom_mode, mavlink2
 from protocol.ports import free_port_offset
@@ -55,16 +55,6 @@ class Lines:
 
     def text(self) -> str:
         return "".join(self.lines)
-
-
-def _stop(proc: subprocess.Popen[str]) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(10)
 
 
 def _tlog_states(path: Path) -> tuple[list[tuple[bool, tuple[int, int]]], int | None]:
@@ -120,7 +110,7 @@ def test_a_killed_ground_station_is_named_and_the_vehicles_land_on_their_failsaf
         killed = lines.wait_for("launch: gcs killed by SIGKILL", 10)
         proc.wait(timeout=180)
     finally:
-        _stop(proc)
+        stop_process(proc)
     text = lines.text()
     # which process, which signal, at what mission time, and what happens next
     found = re.search(
@@ -165,7 +155,7 @@ def test_a_lockstep_launch_whose_station_dies_stops_its_frozen_vehicles_and_fail
         os.kill(pid_of("gcs", "--port-offset", str(offset)), signal.SIGKILL)
         proc.wait(timeout=60)
     finally:
-        _stop(proc)
+        stop_process(proc)
     text = lines.text()
     found = re.search(
         r"launch: gcs killed by SIGKILL at mission t = ([0-9.]+) s \(its last report\); in lockstep",
