@@ -10,7 +10,8 @@ read from the station's DIR/station.json: gcs/status.py):
 
 - a vehicle: reported, and the mission goes on (the ground station marks it
   lost); if every vehicle is gone, the launch stops (exit status 1);
-- the ground station, before its results are written: in real time the
+- the ground station, unless it exits 0 with its results written (a signal,
+  an error, or an exit without results): in real time the
   vehicles are left to their own failsafes (in formation flight: Hold, then
   Land, then disarm) while the launcher listens on the station's MAVLink port
   (swarm_sitl/ground_watch.py, which also goes on writing their tlogs); once
