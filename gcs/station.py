@@ -3,8 +3,8 @@
 It runs the zenoh router inside the process (no daemon to install) and
 publishes what the vehicles need: the scenario (formation schedule, topology,
 gains), the obstacles (mesh data and motion law), and the clock and virtual
-leader. Over MAVLink it arms the vehicles, starts formation flight (PX4
-"Mission" mode), lands them at the end, keeps one .tlog per vehicle, and
+leader. Over MAVLink it arms the vehicles, starts formation flight (its own
+mode "Formation", presented as a PX4 external mode), lands them at the end, keeps one .tlog per vehicle, and
 rebuilds the trajectory from the telemetry it received, so metrics.json,
 trajectory.npz, plots and report.md come from MAVLink, not from the vehicles'
 memory.
@@ -26,7 +26,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
-import numpy as np
 import zenoh
 
 from gcs import host
@@ -34,13 +33,12 @@ from gcs.commands import PendingCommand
 from gcs.mav_hub import MavHub
 from gcs.recorder import TelemetryRecorder
 from protocol import keys, payloads
-from protocol.mavlink import mavlink2
+from protocol.mavlink import FORMATION_MODE, mavlink2
 from protocol.ports import PortPlan
 from protocol.session import Mailbox, open_session, router_config
 from world.scenario import Scenario
 
 m = mavlink2
-MISSION_MODE = (4, 4)  # PX4 AUTO.MISSION: formation flight
 LANDING_TIMEOUT_S = 30.0
 START_RETRY_S = 60.0  # arming and formation start: retries of TEMPORARILY_REJECTED
 TICK_TIMEOUT_S = 30.0
@@ -136,6 +134,7 @@ class GroundStation:
             self.clock,
             self._on_mavlink,
             signing_key=self.signing_key,
+            log=self.log,
         )
         f = self.fleet
         block = zenoh.CongestionControl.BLOCK  # never drop these
@@ -167,6 +166,7 @@ class GroundStation:
         self.world_ticks: dict[int, int] = {}
         """Each vehicle's last state tick when the world was first published."""
         self.speed = 1.0
+        self.realtime = False
         self._next_leader_s = 0.0
         self.leader_period_s = 0.02  # 50 Hz
         self._next_proximity_s = 0.0
@@ -179,11 +179,10 @@ class GroundStation:
     def _on_mavlink(self, sysid: int, msg: Any) -> None:
         if not 1 <= sysid <= self.scenario.n_vehicles:
             return
-        if self.mission_t0 is None:
-            self.recorder.add(sysid, msg)  # lockstep: stamped with simulated time
-        else:
-            arrival_ms = max(0, round(self.mission_time_s() * 1000.0))
-            self.recorder.add(sysid, msg, arrival_ms)
+        if self.mission_t0 is not None:  # real time: put on the mission clock by arrival
+            self.recorder.add(sysid, msg, round(self.mission_time_s() * 1000.0))
+        elif not self.realtime:  # lockstep: stamped with simulated time
+            self.recorder.add(sysid, msg)
         if self.web is not None:
             self.web.on_mavlink(sysid, msg)
 
@@ -232,11 +231,19 @@ class GroundStation:
         self._take_states(self.mailbox.drain())
 
     def _take_states(self, items: list[tuple[str, float, bytes]]) -> None:
-        for _, _, data in items:
+        n = self.scenario.n_vehicles
+        for tag, _, data in items:
             try:
                 st = payloads.decode(data, payloads.VehicleState)
             except payloads.PayloadError:
                 self.rejected += 1
+                continue
+            except Exception as exc:  # the boundary: one sample, never the loop
+                self.rejected += 1
+                self.hub.faults.failed(f"zenoh {tag}", exc)
+                continue
+            if st.vid > n:
+                self.rejected += 1  # not a vehicle of this scenario
                 continue
             self.states.setdefault(st.vid, {})[st.tick] = st
 
@@ -451,6 +458,7 @@ class GroundStation:
         scn = self.scenario
         n = scn.n_vehicles
         self.speed = speed
+        self.realtime = True  # nothing is recorded before the mission clock starts
         # the vehicles' states are samples taken once a loop (polled, in a ring
         # of eight per vehicle): no thread of ours wakes per state, where the
         # lockstep loop blocks on each one (Mailbox.wait)
@@ -512,17 +520,21 @@ class GroundStation:
         if self.mission_t0 is not None and until is not None:
             self.recorder.resample(round(self.leader_period_s * 1000), until)
         # a vehicle lost during the mission is left out of the arrays and metrics
-        traj = self.recorder.arrays(self.scenario, until, vids=self.active())
-        traj["safety_distance_m"] = np.asarray(0.7)
+        traj = self.recorder.trajectory(self.scenario, until, vids=self.active())
         metrics: dict[str, Any] = {
             "scenario": self.scenario.name,
             "method": self.method,
             "source": "mavlink telemetry",
         }
-        metrics.update(compute_metrics(traj, metric_params(self.scenario)))
+        failure = None
+        try:
+            metrics.update(compute_metrics(traj, metric_params(self.scenario)).as_dict())
+        except Exception as exc:  # e.g. no telemetry at all: the files still get written
+            failure = f"the metrics could not be computed ({type(exc).__name__}: {exc})"
+            metrics["error"] = failure
         metrics["wall_time_s"] = wall_time_s
         metrics["real_time_factor"] = (
-            metrics["sim_time_s"] / wall_time_s if wall_time_s > 0 else math.inf
+            metrics.get("sim_time_s", 0.0) / wall_time_s if wall_time_s > 0 else math.inf
         )
         metrics["rejected_payloads"] = self.rejected
         metrics["clock"] = "lockstep" if self.mission_t0 is None else f"realtime x{self.speed:g}"
@@ -543,6 +555,8 @@ class GroundStation:
             # how much CPU the whole host had left over the mission (None off Linux)
             metrics["host_cpu_idle_fraction"] = self.host_idle
         metrics["bad_mavlink_datagrams"] = self.hub.bad_datagrams
+        metrics["dropped_mavlink"] = self.hub.faults.as_dict()
+        metrics["dropped_mavlink_total"] = self.hub.faults.total
         metrics["lost_vehicles"] = {str(v): t for v, t in sorted(self.lost.items())}
         metrics["landed"] = getattr(self, "landed", None)
         metrics["signing_rejections"] = self.hub.signing_rejections()
@@ -554,7 +568,9 @@ class GroundStation:
                 phases["mission"], 1e-9
             )
         if self.out_dir is not None:
-            write_outputs(self.out_dir, self.scenario, self.method, traj, metrics)
+            write_outputs(self.out_dir, self.scenario, self.method, traj, metrics, log=self.log)
+        if failure is not None:
+            raise StationError(f"{failure}; trajectory.npz and metrics.json were written")
         return metrics
 
     def _start_fleet(
@@ -595,11 +611,11 @@ class GroundStation:
         # CPU burst that must not count against the mission's clock
         if before_commands is not None:
             before_commands()
-        main, sub = MISSION_MODE
+        main, sub = FORMATION_MODE
         self.command_all(
             m.MAV_CMD_DO_SET_MODE,
             (float(m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)),
-            "formation start (Mission mode)",
+            "formation start (Formation mode)",
             retry_s=START_RETRY_S,
             rearm=True,
         )
@@ -652,8 +668,11 @@ class GroundStation:
 
     def _armed(self) -> list[int]:
         """Vehicles armed now (a vehicle landed from the browser view is not)."""
+        n = self.scenario.n_vehicles
         return [
-            v for v, link in sorted(self.hub.vehicles.items()) if link.armed and v not in self.lost
+            v
+            for v, link in sorted(self.hub.vehicles.items())
+            if 1 <= v <= n and link.armed and v not in self.lost
         ]
 
     def close(self) -> None:

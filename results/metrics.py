@@ -1,6 +1,7 @@
-"""The metrics of a run, defined once, computed from the recorded trajectory alone.
+"""The metrics of a run, defined once (`Metrics`), computed from the recorded
+trajectory alone (results.trajectory).
 
-Inputs are the arrays of `trajectory.npz` (sampled at 50 Hz), so the in-process
+Inputs are a Trajectory (sampled at 50 Hz), so the in-process
 runner and the ground station (which only has telemetry) compute the same
 numbers. The paper does not define its table metrics; ours:
 
@@ -27,8 +28,8 @@ The safety filter's (all 0 / False when it is off):
 - filter_active_s: time during which the filter changed at least one
   vehicle's command; infeasible_s: time during which some vehicle found no
   command meeting every constraint and braked.
-- stuck_s: time during which at least one vehicle was flagged trapped (held by
-  the filter away from a slot it could not reach, vehicle_sim.formation.trap);
+- stuck_s: time during which at least one vehicle was flagged trapped (held
+  away from a slot it could not reach, vehicle_sim.formation.trap);
   stuck_at_end: some vehicle still trapped at the last sample.
 - completed: the formation is assembled (every vehicle within
   ASSEMBLED_TOLERANCE_M of its slot at once) at some sample of the last
@@ -45,16 +46,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numpy as np
 
+from results.trajectory import SAFETY_DISTANCE_M, Trajectory
 from world.obstacles import MeshDistance
 
 ASSEMBLED_TOLERANCE_M = 0.1
 COMPLETION_WINDOW_S = 5.0
 SWITCH_WINDOW_S = 10.0
-SAFETY_DISTANCE_M = 0.7
 
 
 @dataclass(frozen=True)
@@ -80,20 +82,16 @@ def pair_distances(pos_enu_m: np.ndarray) -> tuple[np.ndarray, list[tuple[int, i
     return d, pairs
 
 
-def obstacle_clearance(traj: Mapping[str, np.ndarray]) -> np.ndarray:
+def obstacle_clearance(traj: Trajectory) -> np.ndarray:
     """[T, N, M] signed distance from each vehicle centre to each obstacle surface."""
-    pos = np.asarray(traj["pos_enu_m"], dtype=float)
+    pos = traj.pos_enu_m
     t_n, n = pos.shape[:2]
-    names = traj.get("obstacle_names", np.zeros(0))
-    m = len(names)
-    out = np.full((t_n, n, m), np.inf)
-    for k in range(m):
-        verts = np.asarray(traj[f"obstacle_{k}_vertices_m"], dtype=float)
-        faces = np.asarray(traj[f"obstacle_{k}_faces"], dtype=np.int64)
-        query = MeshDistance(verts, faces)
-        radius = float(np.linalg.norm(verts, axis=1).max())
-        opos = np.asarray(traj["obstacle_pos_enu_m"], dtype=float)[:, k]
-        yaw = np.asarray(traj["obstacle_yaw_rad"], dtype=float)[:, k]
+    out = np.full((t_n, n, len(traj.obstacles)), np.inf)
+    for k, ob in enumerate(traj.obstacles):
+        query = MeshDistance(ob.vertices_m, ob.faces)
+        radius = float(np.linalg.norm(ob.vertices_m, axis=1).max())
+        opos = traj.obstacle_pos_enu_m[:, k]
+        yaw = traj.obstacle_yaw_rad[:, k]
         rel = pos - opos[:, None, :]
         c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
         # world -> body: rotate by -yaw about z
@@ -120,14 +118,14 @@ def count_entries(flags: np.ndarray) -> int:
     return int(starts)
 
 
-def tracking_window(traj: Mapping[str, np.ndarray], tracking_start_s: float = 15.0) -> np.ndarray:
+def tracking_window(traj: Trajectory, tracking_start_s: float = 15.0) -> np.ndarray:
     """[T] mask of the samples that count for the tracking error."""
-    t = np.asarray(traj["t"], dtype=float)
-    err = np.linalg.norm(np.asarray(traj["pos_enu_m"]) - np.asarray(traj["slot_enu_m"]), axis=2)
+    t = traj.t
+    err = np.linalg.norm(traj.pos_enu_m - traj.slot_enu_m, axis=2)
     assembled = (err <= ASSEMBLED_TOLERANCE_M).all(axis=1)
     t_first = float(t[np.argmax(assembled)]) if assembled.any() else math.inf
     mask = t >= min(t_first, tracking_start_s)
-    for ts in np.asarray(traj.get("formation_switch_times_s", np.zeros(0)), dtype=float):
+    for ts in traj.formation_switch_times_s:
         after = t >= ts
         back = np.logical_and(after, assembled)
         t_back = t[np.argmax(back)] if back.any() else math.inf
@@ -135,23 +133,58 @@ def tracking_window(traj: Mapping[str, np.ndarray], tracking_start_s: float = 15
     return mask
 
 
+@dataclass(frozen=True)
+class Metrics:
+    """The figures of one run (definitions: the module docstring)."""
+
+    avoidance_time_s: float
+    max_avoidance_speed_mps: float
+    max_tracking_error_m: float
+    mean_tracking_error_m: float
+    min_separation_m: float
+    min_obstacle_clearance_m: float
+    collisions: int
+    safety_violations: int
+    separation_below_safety_s: float
+    assembled_time_s: float
+    first_avoidance_time_s: float
+    max_speed_mps: float
+    sim_time_s: float
+    obstacles_interacted: tuple[str, ...]
+    filter_active_s: float = 0.0
+    infeasible_s: float = 0.0
+    stuck_s: float = 0.0
+    stuck_at_end: bool = False
+    completed: bool = False
+    final_slot_error_m: float = math.nan
+    max_tracker_error_m: float = math.nan
+
+    def as_dict(self) -> dict[str, float | int | bool | list[str]]:
+        """The figures by name, as metrics.json holds them."""
+        out: dict[str, float | int | bool | list[str]] = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            out[f.name] = list(value) if isinstance(value, tuple) else value
+        return out
+
+
 def compute_metrics(
-    traj: Mapping[str, np.ndarray], params: MetricParams = MetricParams()
-) -> dict[str, float | int | bool | list[str]]:
-    """Every metric of a run from its trajectory arrays (see the module docstring)."""
-    t = np.asarray(traj["t"], dtype=float)
-    pos = np.asarray(traj["pos_enu_m"], dtype=float)
-    vel = np.asarray(traj["vel_enu_mps"], dtype=float)
-    slot = np.asarray(traj["slot_enu_m"], dtype=float)
-    avoiding = np.asarray(traj["avoiding"], dtype=bool)
+    traj: Trajectory | Mapping[str, np.ndarray], params: MetricParams = MetricParams()
+) -> Metrics:
+    """Every metric of a run from its trajectory (see the module docstring); a
+    mapping of trajectory.npz arrays is read as a Trajectory."""
+    tr = traj if isinstance(traj, Trajectory) else Trajectory.from_mapping(traj)
+    t, pos = tr.t, tr.pos_enu_m
+    if len(t) == 0:
+        raise ValueError("the trajectory has no samples")
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
-    speed = np.linalg.norm(vel, axis=2)
-    any_avoid = avoiding.any(axis=1)
-    err = np.linalg.norm(pos - slot, axis=2)
-    window = tracking_window(traj, params.tracking_start_s)
+    speed = np.linalg.norm(tr.vel_enu_mps, axis=2)
+    any_avoid = tr.avoiding.any(axis=1)
+    err = np.linalg.norm(pos - tr.slot_enu_m, axis=2)
+    window = tracking_window(tr, params.tracking_start_s)
     seps, _ = pair_distances(pos)
-    clear = obstacle_clearance(traj)
-    names = [str(s) for s in traj.get("obstacle_names", np.zeros(0))]
+    clear = obstacle_clearance(tr)
+    names = tr.obstacle_names
     interacted = sorted(
         {
             names[k]
@@ -166,54 +199,59 @@ def compute_metrics(
         seps <= params.vehicle_prohibited_m
     )
     assembled = (err <= ASSEMBLED_TOLERANCE_M).all(axis=1)
-    first_avoid = float(t[np.argmax(any_avoid)]) if any_avoid.any() else math.nan
-    return {
-        "avoidance_time_s": float(any_avoid.sum() * dt),
-        "max_avoidance_speed_mps": float(speed[any_avoid].max()) if any_avoid.any() else 0.0,
-        "max_tracking_error_m": float(err[window].max()) if window.any() else math.nan,
-        "mean_tracking_error_m": float(err[window].mean()) if window.any() else math.nan,
-        "min_separation_m": float(seps.min()) if seps.size else math.inf,
-        "min_obstacle_clearance_m": float(clear.min()) if clear.size else math.inf,
-        "collisions": collisions,
-        "safety_violations": violations,
-        "separation_below_safety_s": float((seps < params.safety_distance_m).any(axis=1).sum() * dt)
+    return Metrics(
+        avoidance_time_s=float(any_avoid.sum() * dt),
+        max_avoidance_speed_mps=float(speed[any_avoid].max()) if any_avoid.any() else 0.0,
+        max_tracking_error_m=float(err[window].max()) if window.any() else math.nan,
+        mean_tracking_error_m=float(err[window].mean()) if window.any() else math.nan,
+        min_separation_m=float(seps.min()) if seps.size else math.inf,
+        min_obstacle_clearance_m=float(clear.min()) if clear.size else math.inf,
+        collisions=collisions,
+        safety_violations=violations,
+        separation_below_safety_s=float((seps < params.safety_distance_m).any(axis=1).sum() * dt)
         if seps.size
         else 0.0,
-        "assembled_time_s": float(t[np.argmax(assembled)]) if assembled.any() else math.nan,
-        "first_avoidance_time_s": first_avoid,
-        "max_speed_mps": float(speed.max()),
-        "sim_time_s": float(t[-1] - t[0]) if len(t) else 0.0,
-        "obstacles_interacted": interacted,
-        **safety_metrics(traj, t, err, dt),
-    }
+        assembled_time_s=float(t[np.argmax(assembled)]) if assembled.any() else math.nan,
+        first_avoidance_time_s=float(t[np.argmax(any_avoid)]) if any_avoid.any() else math.nan,
+        max_speed_mps=float(speed.max()),
+        sim_time_s=float(t[-1] - t[0]),
+        obstacles_interacted=tuple(interacted),
+        **safety_metrics(tr, err, dt)._asdict(),
+    )
 
 
-def safety_metrics(
-    traj: Mapping[str, np.ndarray], t: np.ndarray, err: np.ndarray, dt: float
-) -> dict[str, float | bool]:
+class SafetyFigures(NamedTuple):
+    filter_active_s: float
+    infeasible_s: float
+    stuck_s: float
+    stuck_at_end: bool
+    completed: bool
+    final_slot_error_m: float
+    max_tracker_error_m: float
+
+
+def safety_metrics(tr: Trajectory, err: np.ndarray, dt: float) -> SafetyFigures:
     """The safety filter's and the trap monitor's metrics (module docstring)."""
-    shape = err.shape
+    t = tr.t
 
-    def flags(key: str) -> np.ndarray:
-        return np.asarray(traj[key], dtype=bool) if key in traj else np.zeros(shape, dtype=bool)
+    def flags(value: np.ndarray | None) -> np.ndarray:
+        return np.zeros(err.shape, dtype=bool) if value is None else np.asarray(value, bool)
 
-    trapped = flags("trapped")
+    trapped = flags(tr.trapped)
     tracker = math.nan
-    if "agent_pos_enu_m" in traj and len(t):
-        gap = np.linalg.norm(
-            np.asarray(traj["pos_enu_m"]) - np.asarray(traj["agent_pos_enu_m"]), axis=2
-        )
-        airborne = np.asarray(traj["pos_enu_m"])[:, :, 2] > 0.5  # take-off's lag left out
+    if tr.agent_pos_enu_m is not None:
+        gap = np.linalg.norm(tr.pos_enu_m - tr.agent_pos_enu_m, axis=2)
+        airborne = tr.pos_enu_m[:, :, 2] > 0.5  # take-off's lag left out
         tracker = float(gap[airborne].max()) if airborne.any() else math.nan
-    stuck_at_end = bool(trapped[-1].any()) if len(t) else False
+    stuck_at_end = bool(trapped[-1].any())
     assembled = np.asarray((err <= ASSEMBLED_TOLERANCE_M).all(axis=1), dtype=bool)
-    late = np.asarray(t >= (t[-1] - COMPLETION_WINDOW_S), dtype=bool) if len(t) else assembled
-    return {
-        "filter_active_s": float(flags("safety_active").any(axis=1).sum() * dt),
-        "infeasible_s": float(flags("infeasible").any(axis=1).sum() * dt),
-        "stuck_s": float(trapped.any(axis=1).sum() * dt),
-        "stuck_at_end": stuck_at_end,
-        "completed": bool(assembled[late].any()) and not stuck_at_end,
-        "final_slot_error_m": float(err[-1].max()) if len(t) else math.nan,
-        "max_tracker_error_m": tracker,
-    }
+    late = np.asarray(t >= (t[-1] - COMPLETION_WINDOW_S), dtype=bool)
+    return SafetyFigures(
+        filter_active_s=float(flags(tr.safety_active).any(axis=1).sum() * dt),
+        infeasible_s=float(flags(tr.infeasible).any(axis=1).sum() * dt),
+        stuck_s=float(trapped.any(axis=1).sum() * dt),
+        stuck_at_end=stuck_at_end,
+        completed=bool(assembled[late].any()) and not stuck_at_end,
+        final_slot_error_m=float(err[-1].max()),
+        max_tracker_error_m=tracker,
+    )

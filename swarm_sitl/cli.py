@@ -1,38 +1,29 @@
 """The `swarm-sitl` command: one entry point, one subcommand per job.
 
 Bad input (a broken scenario or mesh, a signing key file that cannot be used,
-nonsense link settings) prints one line naming the file and the field and
-exits with status 2; no traceback.
+nonsense link settings, a value out of its range, a port in use) prints one
+line naming the file, the field or the port and exits with status 2; no
+traceback. The value types and their ranges are in swarm_sitl/cli_types.py,
+the port check in swarm_sitl/port_check.py.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import math
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from swarm_sitl import cli_types as ct
+from swarm_sitl.cli_checks import check_api_unsigned, checked_plan, out_dir
+from swarm_sitl.cli_types import InputError
 from world.scenario import ScenarioError, builtin_scenarios
 
 EXIT_BAD_INPUT = 2
-
-
-class InputError(Exception):
-    """Bad input found by a subcommand: one line, exit status 2."""
-
-
-def _duration(text: str) -> float:
-    """argparse type for --duration: a positive, finite number of seconds."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (value > 0.0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a positive, finite number of seconds: {text}")
-    return value
+_duration, _ipv4, _triple = ct.duration, ct.ipv4, ct.start_enu
+_probability, _milliseconds = ct.probability, ct.milliseconds
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -40,7 +31,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     from swarm_sitl.runner import run_one
 
-    out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-{args.method}"
+    out = out_dir(args.out, Path("runs") / f"{Path(args.scenario).stem}-{args.method}")
     m = run_one(
         args.scenario,
         args.method,
@@ -75,34 +66,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_compare(args: argparse.Namespace) -> int:
     from swarm_sitl.runner import compare
 
-    out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-compare"
+    out = out_dir(args.out, Path("runs") / f"{Path(args.scenario).stem}-compare")
     compare(args.scenario, out, plots=not args.no_plots, safety=args.safety)
     print(f"comparison written to {out}/comparison.md")
     return 0
 
 
-def _on_off(text: str) -> bool:
-    """argparse type for --safety: on or off."""
-    if text not in ("on", "off"):
-        raise argparse.ArgumentTypeError(f"expected on or off, got {text!r}")
-    return text == "on"
-
-
-def _count(text: str) -> int:
-    """argparse type for a positive whole number."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
-    return value
-
-
 def _add_safety_arg(p: argparse.ArgumentParser, note: str = "") -> None:
     p.add_argument(
         "--safety",
-        type=_on_off,
+        type=ct.safety_switch,
         default=True,
         metavar="on|off",
         help="the safety filter onboard each vehicle (default on; off: the paper's law "
@@ -150,49 +123,6 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return EXIT_BAD_INPUT
 
 
-def _ipv4(text: str) -> str:
-    """argparse type for --host / --gcs-host: a dotted IPv4 address."""
-    import ipaddress
-
-    try:
-        return str(ipaddress.IPv4Address(text))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an IPv4 address: {text!r}") from None
-
-
-def _triple(text: str) -> tuple[float, float, float]:
-    parts = text.split(",")
-    try:
-        vals = tuple(float(p) for p in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected three numbers x,y,z, got {text!r}") from None
-    if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
-        raise argparse.ArgumentTypeError(f"expected three finite numbers x,y,z, got {text!r}")
-    return vals  # type: ignore[return-value]
-
-
-def _probability(text: str) -> float:
-    """argparse type for --link-loss: a probability 0 <= p < 1."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not 0.0 <= value < 1.0:
-        raise argparse.ArgumentTypeError(f"must be at least 0 and below 1, got {text}")
-    return value
-
-
-def _milliseconds(text: str) -> float:
-    """argparse type for --link-delay-ms: a finite number of milliseconds >= 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (value >= 0.0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a finite number of ms >= 0, got {text}")
-    return value
-
-
 def _signing_key(args: argparse.Namespace) -> bytes | None:
     """The key of --signing-key (protocol.signing.load_key), None without the flag."""
     if args.signing_key is None:
@@ -225,10 +155,22 @@ def _add_signing_arg(p: argparse.ArgumentParser, who: str) -> None:
     )
 
 
+def _add_api_unsigned_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--api-unsigned-loopback",
+        action="store_true",
+        help="with --signing-key: the API link (MAVSDK's) also takes unsigned messages, "
+        "which MAVSDK needs (it cannot sign); allowed only on an API link bound to "
+        "127.0.0.1, so only this machine's processes reach it. It still signs what it "
+        "sends and refuses wrongly signed and replayed messages; the ground-station "
+        "link stays signed-only",
+    )
+
+
 def _add_link_args(p: argparse.ArgumentParser, who: str) -> None:
     p.add_argument(
         "--link-loss",
-        type=_probability,
+        type=ct.probability,
         default=0.0,
         metavar="P",
         help=f"drop each message {who} receives (zenoh and both MAVLink links) with "
@@ -236,17 +178,17 @@ def _add_link_args(p: argparse.ArgumentParser, who: str) -> None:
     )
     p.add_argument(
         "--link-delay-ms",
-        type=_milliseconds,
+        type=ct.milliseconds,
         default=0.0,
         metavar="D",
         help=f"deliver what {who} receives D ms late (real time only)",
     )
     p.add_argument(
         "--link-seed",
-        type=int,
+        type=ct.seed,
         default=0,
         metavar="S",
-        help="seed of the random drops (the same seed drops the same messages)",
+        help="seed of the random drops, 0..2**32-1 (the same seed drops the same messages)",
     )
 
 
@@ -254,6 +196,7 @@ def _cmd_vehicle(args: argparse.Namespace) -> int:
     from protocol.frames import Home
     from protocol.impair import Impairment
     from protocol.ports import PortPlan
+    from swarm_sitl.port_check import bound_checked, vehicle_ports
     from vehicle_sim.node.process import run_vehicle_cli
 
     key = _signing_key(args)
@@ -263,22 +206,27 @@ def _cmd_vehicle(args: argparse.Namespace) -> int:
         else None
     )
     home = Home(*args.home) if args.home else Home()
-    return run_vehicle_cli(
-        args.id,
-        PortPlan(
-            args.port_offset,
-            host=args.host,
-            gcs_host=args.gcs_host or "",
-            api_host=args.api_host or "",
+    plan = PortPlan(
+        args.port_offset, host=args.host, gcs_host=args.gcs_host or "", api_host=args.api_host or ""
+    )
+    api_host = plan.vehicle_api_remote(args.id)[0]
+    check_api_unsigned(args.api_unsigned_loopback, key is not None, plan.host, api_host)
+    return bound_checked(
+        vehicle_ports(plan, args.id),
+        "vehicle",
+        lambda: run_vehicle_cli(
+            args.id,
+            plan,
+            args.fleet,
+            args.clock,
+            args.speed,
+            home,
+            args.start,
+            signing_key=key,
+            impairment=impairment,
+            api_accepts_unsigned=args.api_unsigned_loopback,
+            safety=args.safety,
         ),
-        args.fleet,
-        args.clock,
-        args.speed,
-        home,
-        args.start,
-        signing_key=key,
-        impairment=impairment,
-        safety=args.safety,
     )
 
 
@@ -286,8 +234,10 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
     import time
 
     from gcs.station import GroundStation, StationError
+    from gcs.status import STATUS_FILE, StatusFile
     from protocol.ports import PortPlan
     from protocol.session import use_single_worker_runtime
+    from swarm_sitl.port_check import bound_checked, station_ports
     from world.scenario import load_scenario
 
     # the router's work is many small samples: one worker thread keeps its
@@ -296,32 +246,41 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
     use_single_worker_runtime()
     key = _signing_key(args)
     scn = load_scenario(args.scenario)
-    out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-gcs"
+    out = out_dir(args.out, Path("runs") / f"{Path(args.scenario).stem}-gcs")
     fleet = args.fleet or f"fleet{args.port_offset}"
-    gs = GroundStation(
-        scn,
-        args.method,
-        PortPlan(args.port_offset, host=args.host),
-        fleet,
-        out,
-        signing_key=key,
-        safety=args.safety,
+    plan = checked_plan(PortPlan(args.port_offset, host=args.host), scn.n_vehicles)
+    gs = bound_checked(
+        station_ports(plan),
+        "gcs",
+        lambda: GroundStation(
+            scn, args.method, plan, fleet, out, signing_key=key, safety=args.safety
+        ),
     )
     if key is not None:
         print("gcs: MAVLink 2 signing: all sent is signed, unsigned input refused", flush=True)
+    status = StatusFile(out / STATUS_FILE, args.clock, args.speed, scn.duration_s)
     web = _start_web(gs, args)
     t0 = time.perf_counter()
     try:
         with _gcs_progress(scn.duration_s, args.clock) as show:
+
+            def progress(t_s: float) -> None:
+                show(t_s)
+                status.progress(t_s)
+
             if args.clock == "lockstep":
-                gs.run_lockstep(progress=show)
+                gs.run_lockstep(progress=progress)
             else:
-                gs.run_realtime(args.speed, progress=show)
+                gs.run_realtime(args.speed, progress=progress)
+        status.phase("results")
         m = gs.write_results(time.perf_counter() - t0)
+        status.phase("done", results_written=True)
         _print_gcs_results(out, m, args.clock)
         if web is not None and args.keep_open:
+            status.phase("keep-open")
             web.keep_open()
     except StationError as exc:
+        status.phase("failed", reason=str(exc))
         print(f"swarm-sitl gcs: error: {exc}", file=sys.stderr)
         return 1
     finally:
@@ -418,6 +377,10 @@ def _cmd_launch(args: argparse.Namespace) -> int:
 
     out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-launch"
     _signing_key(args)  # refused here, before any process starts
+    # a launch binds loopback
+    check_api_unsigned(
+        args.api_unsigned_loopback, args.signing_key is not None, "127.0.0.1", "127.0.0.1"
+    )
     key_file = Path(args.signing_key).resolve() if args.signing_key else None
     link: list[str] = []
     if _link_impaired(args):
@@ -434,6 +397,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         link_args=link,
         link_seed=args.link_seed,
         safety=args.safety,
+        api_unsigned_loopback=args.api_unsigned_loopback,
     )
 
 
@@ -502,7 +466,7 @@ def _add_web_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--web-port",
-        type=int,
+        type=ct.tcp_port,
         help="TCP port of the browser view (default 8080; not shifted by --port-offset)",
     )
     p.add_argument("--no-web", action="store_true", help="no browser view")
@@ -532,6 +496,23 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
 
 
+def _cmd_conform(args: argparse.Namespace) -> int:
+    from swarm_sitl.conform.link import EndpointError
+    from swarm_sitl.conform.run import conform
+
+    try:
+        return conform(
+            args.endpoint,
+            sysid=args.sysid,
+            report=args.report,
+            allow_flight=args.allow_flight,
+            wait_s=args.wait,
+            only=args.rule or (),
+        )
+    except EndpointError as exc:
+        raise InputError(str(exc)) from None
+
+
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     from world.scenario import load_scenario
 
@@ -542,6 +523,12 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
             f"{scn.duration_s:.0f} s  {scn.description}"
         )
     return 0
+
+
+_PORT_OFFSET_HELP = (
+    f"shift every port by this much (protocol.ports; {int(ct.port_offset.lo)}.."
+    f"{int(ct.port_offset.hi)} keeps them all in 1024..65535)"
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -555,7 +542,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", help="built-in name (paper-static, paper-dynamic) or .toml path")
     r.add_argument("--method", choices=("proposed", "apf"), default="proposed")
     r.add_argument("--out", help="output folder (default runs/SCENARIO-METHOD)")
-    r.add_argument("--duration", type=_duration, help="override the scenario's duration [s]")
+    r.add_argument("--duration", type=ct.duration, help="override the scenario's duration [s]")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_safety_arg(r)
@@ -577,37 +564,42 @@ def build_parser() -> argparse.ArgumentParser:
     b.set_defaults(func=_cmd_bench)
 
     v = sub.add_parser("vehicle", help="one simulated quadrotor speaking MAVLink 2 over UDP")
-    v.add_argument("--id", type=int, required=True, help="vehicle id = MAVLink system id (1..244)")
     v.add_argument(
-        "--start", type=_triple, default=(0.0, 0.0, 0.0), help="start position x,y,z ENU m"
+        "--id", type=ct.vehicle_id, required=True, help="vehicle id = MAVLink system id (1..244)"
     )
-    v.add_argument("--home", type=_triple, help="geodetic origin lat,lon,alt (deg, deg, m)")
-    v.add_argument("--port-offset", type=int, default=0, help="shift every port (protocol.ports)")
+    v.add_argument(
+        "--start", type=ct.start_enu, default=(0.0, 0.0, 0.0), help="start position x,y,z ENU m"
+    )
+    v.add_argument("--home", type=ct.home, help="geodetic origin lat,lon,alt (deg, deg, m)")
+    v.add_argument("--port-offset", type=ct.port_offset, default=0, help=_PORT_OFFSET_HELP)
     v.add_argument(
         "--host",
-        type=_ipv4,
+        type=ct.ipv4,
         default="127.0.0.1",
         help="IPv4 address this vehicle binds (default 127.0.0.1)",
     )
     v.add_argument(
         "--gcs-host",
-        type=_ipv4,
+        type=ct.ipv4,
         help="IPv4 address of the ground station (its MAVLink port and zenoh router); "
         "default: --host",
     )
     v.add_argument(
         "--api-host",
-        type=_ipv4,
+        type=ct.ipv4,
         help="IPv4 address the API link (MAVSDK, MAVProxy) sends to; default: --host",
     )
-    v.add_argument("--fleet", help="zenoh fleet name; without it the vehicle flies alone")
+    v.add_argument(
+        "--fleet", type=ct.fleet, help="zenoh fleet name; without it the vehicle flies alone"
+    )
     v.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime")
-    v.add_argument("--speed", type=_duration, default=1.0, help="real-time factor (realtime clock)")
+    v.add_argument("--speed", type=ct.speed, default=1.0, help="real-time factor (realtime clock)")
     _add_signing_arg(v, "sign both links and accept only signed, fresh messages")
+    _add_api_unsigned_arg(v)
     _add_link_args(v, "the vehicle")
     v.add_argument(
         "--safety",
-        type=_on_off,
+        type=ct.safety_switch,
         default=None,
         metavar="on|off",
         help="the safety filter whatever the ground station says (default: as its "
@@ -619,15 +611,15 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("scenario")
     g.add_argument("--method", choices=("proposed", "apf"), default="proposed")
     g.add_argument("--out", help="output folder (default runs/SCENARIO-gcs)")
-    g.add_argument("--port-offset", type=int, default=0)
+    g.add_argument("--port-offset", type=ct.port_offset, default=0, help=_PORT_OFFSET_HELP)
     g.add_argument(
         "--host",
-        type=_ipv4,
+        type=ct.ipv4,
         default="127.0.0.1",
         help="IPv4 address for the MAVLink port and the zenoh router (0.0.0.0: every "
         "interface, for vehicles on other hosts)",
     )
-    g.add_argument("--fleet")
+    g.add_argument("--fleet", type=ct.fleet, help="zenoh fleet name (default fleetP, P the offset)")
     g.add_argument(
         "--clock",
         choices=("realtime", "lockstep"),
@@ -635,13 +627,23 @@ def build_parser() -> argparse.ArgumentParser:
         help="realtime: the wall clock (x --speed), to watch and fly with; lockstep: "
         "deterministic, as fast as the processes go",
     )
-    g.add_argument("--speed", type=_duration, default=1.0)
+    g.add_argument("--speed", type=ct.speed, default=1.0, help="real-time factor")
     _add_signing_arg(g, "sign every command and accept only signed vehicle messages")
     _add_web_args(g)
     _add_safety_arg(g, "sent to the vehicles with the scenario")
     g.set_defaults(func=_cmd_gcs)
 
-    la = sub.add_parser("launch", help="ground station + one process per vehicle")
+    from swarm_sitl.launch import EXIT_STATUS_TEXT
+
+    la = sub.add_parser(
+        "launch",
+        help="ground station + one process per vehicle",
+        description="The ground station and one process per vehicle. A child that ends "
+        "early is named, with its signal or exit status and the mission time; after "
+        "the ground station's end the vehicles fly their own failsafes (hold, land, "
+        "disarm) before they are stopped.",
+        epilog=EXIT_STATUS_TEXT,
+    )
     la.add_argument("scenario")
     la.add_argument("--method", choices=("proposed", "apf"), default="proposed")
     la.add_argument(
@@ -651,22 +653,25 @@ def build_parser() -> argparse.ArgumentParser:
         help="realtime: the wall clock (x --speed), to watch and fly with; lockstep: "
         "deterministic, as fast as the processes go",
     )
-    la.add_argument("--speed", type=_duration, default=1.0)
+    la.add_argument("--speed", type=ct.speed, default=1.0, help="real-time factor")
     la.add_argument("--out", help="output folder (default runs/SCENARIO-launch)")
-    la.add_argument("--port-offset", type=int, default=0)
+    la.add_argument("--port-offset", type=ct.port_offset, default=0, help=_PORT_OFFSET_HELP)
     _add_signing_arg(la, "the ground station and every vehicle sign and require signatures")
+    _add_api_unsigned_arg(la)
     _add_link_args(la, "every vehicle (seed S + vehicle id)")
     _add_web_args(la)
     _add_safety_arg(la, "sent to the vehicles with the scenario")
     la.set_defaults(func=_cmd_launch)
 
     sw = sub.add_parser("sweep", help="fly N random worlds in parallel and measure them")
-    sw.add_argument("--worlds", type=_count, default=200, help="how many worlds (default 200)")
-    sw.add_argument("--seed", type=int, default=1, help="the worlds' seed (default 1)")
+    sw.add_argument(
+        "--worlds", type=ct.world_count, default=200, help="how many worlds (default 200)"
+    )
+    sw.add_argument("--seed", type=ct.seed, default=1, help="the worlds' seed (default 1)")
     sw.add_argument("--method", choices=("proposed", "apf"), default="proposed")
     _add_safety_arg(sw)
     sw.add_argument(
-        "--workers", type=_count, help="processes of the local pool (default: every core)"
+        "--workers", type=ct.worker_count, help="processes of the local pool (default: every core)"
     )
     sw.add_argument(
         "--scheduler",
@@ -675,13 +680,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sw.add_argument("--out", help="output folder (default runs/sweep-SEED-METHOD-safety)")
     sw.add_argument(
-        "--duration", type=_duration, help="fly each world at most this long [s] (a smoke run)"
+        "--duration", type=ct.duration, help="fly each world at most this long [s] (a smoke run)"
     )
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=_cmd_sweep)
 
     kg = sub.add_parser("keygen", help="write a new MAVLink 2 signing key file (mode 600)")
-    kg.add_argument("file", type=Path, help="the key file to create (never overwritten)")
+    kg.add_argument("file", type=ct.new_file, help="the key file to create (never overwritten)")
     kg.add_argument(
         "--from-passphrase",
         action="store_true",
@@ -698,9 +703,33 @@ def build_parser() -> argparse.ArgumentParser:
         "(default: the built-in named in metrics.json, if any)",
     )
     rp.add_argument("--web-host", default="127.0.0.1")
-    rp.add_argument("--web-port", type=int, help="TCP port (default 8080)")
-    rp.add_argument("--speed", type=_duration, default=1.0, help="playback speed (x real time)")
+    rp.add_argument("--web-port", type=ct.tcp_port, help="TCP port (default 8080)")
+    rp.add_argument(
+        "--speed", type=ct.playback_speed, default=1.0, help="playback speed (x real time)"
+    )
     rp.set_defaults(func=_cmd_replay)
+
+    co = sub.add_parser("conform", help="run the MAVLink conformance rules against an autopilot")
+    co.add_argument(
+        "endpoint",
+        help="udpin:HOST:PORT or udp:HOST:PORT (listen), udpout:HOST:PORT (send to), tcp:HOST:PORT",
+    )
+    co.add_argument(
+        "--sysid", type=ct.system_id, help="the autopilot's system id (default: first heard)"
+    )
+    co.add_argument(
+        "--report", type=ct.report_file, metavar="FILE.md", help="also write a Markdown report"
+    )
+    co.add_argument(
+        "--allow-flight",
+        action="store_true",
+        help="also run the rules that arm, take off and fly (each ends landed and disarmed)",
+    )
+    co.add_argument(
+        "--wait", type=ct.duration, default=10.0, metavar="S", help="wait S s for a heartbeat"
+    )
+    co.add_argument("--rule", action="append", metavar="ID", help="run only this rule (repeatable)")
+    co.set_defaults(func=_cmd_conform)
 
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=_cmd_scenarios)

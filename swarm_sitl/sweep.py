@@ -65,13 +65,13 @@ def fly_world(task: WorldTask) -> dict[str, Any]:
     t1 = time.perf_counter()
     duration = scn.duration_s if task.duration_s is None else min(task.duration_s, scn.duration_s)
     rec = simulate(scn, task.method, safety=task.safety, duration_s=duration)
-    traj = rec.as_arrays(scn)
+    traj = rec.trajectory(scn)
     metrics: dict[str, Any] = {
         "scenario": scn.name,
         "method": task.method,
         "safety": task.safety,
     }
-    metrics.update(compute_metrics(traj, metric_params(scn)))
+    metrics.update(compute_metrics(traj, metric_params(scn)).as_dict())
     metrics["wall_time_s"] = time.perf_counter() - t1
     metrics["setup_time_s"] = t1 - t0
     metrics["vehicles"] = scn.n_vehicles

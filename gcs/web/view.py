@@ -34,8 +34,7 @@ import viser
 
 from gcs.commands import PendingCommand
 from gcs.mav_hub import HEARTBEAT_TIMEOUT_S
-from gcs.recorder import AVOID_NAME, text_name
-from gcs.web.control import CommandQueue, execute, next_phase
+from gcs.web.control import LABELS, CommandQueue, execute, next_phase
 from gcs.web.panel import FleetRow, LivePanel, PlotHistory
 from gcs.web.scene import (
     FleetScene,
@@ -47,7 +46,9 @@ from gcs.web.scene import (
     separation_m,
 )
 from protocol import frames
+from protocol.faults import InputFaults
 from protocol.mavlink import decode_px4_custom_mode, mavlink2, mode_name
+from protocol.named_values import FORM_AVD_NAME, FormAvd
 from world.scenario import Scenario
 
 if TYPE_CHECKING:
@@ -60,8 +61,6 @@ PLOT_PERIOD_S = 0.5
 IDLE_PERIOD_S = 1.0  # scene refresh with no browser connected
 HISTORY_PERIOD_S = 0.25  # of mission time
 SAFETY_DISTANCE_M = 0.7
-TRAPPED_BIT = 16
-"""FORM_AVD's trapped bit (gcs.recorder)."""
 TRAPPED_HOLD_S = 0.5
 """A trapped flag counts this long after its sample [s of mission time]."""
 
@@ -116,8 +115,15 @@ class WebView:
         self.scene.centre_camera(np.asarray(scn.leader.at(0.0).pos_enu_m))
         self.probe = ObstacleProbe(self.scene.obstacles)
         self.commands = CommandQueue()
+        self.faults = InputFaults("gcs web", log, time.monotonic)
+        """Browser input and view updates dropped at the view's boundary."""
         self.panel = LivePanel(
-            self.server, self.scene, lockstep=lockstep, send=self.commands.put, dt_s=self.dt_s
+            self.server,
+            self.scene,
+            lockstep=lockstep,
+            send=self.commands.put,
+            dt_s=self.dt_s,
+            faults=self.faults,
         )
         self._step_lock = threading.Lock()
         nan = math.nan
@@ -164,10 +170,10 @@ class WebView:
             self.battery_pct[i] = msg.battery_remaining
             if msg.voltage_battery != 0xFFFF:
                 self.battery_v[i] = msg.voltage_battery / 1000.0
-        elif kind == "NAMED_VALUE_INT" and text_name(msg.name) == AVOID_NAME:
-            if int(msg.value) & TRAPPED_BIT:
+        elif kind == "NAMED_VALUE_INT" and _mav_name(msg.name) == FORM_AVD_NAME:
+            if int(msg.value) & FormAvd.TRAPPED:
                 self.trapped_t_s[i] = (
-                    msg.time_ms / 1000.0 if self.lockstep else self.mission_time_s()
+                    msg.time_boot_ms / 1000.0 if self.lockstep else self.mission_time_s()
                 )
         elif kind == "BATTERY_STATUS":
             self.battery_pct[i] = msg.battery_remaining
@@ -194,7 +200,10 @@ class WebView:
         if now_s < self._next_round:
             return
         self._next_round = now_s + PERIOD_S
-        self.round(now_s)
+        try:
+            self.round(now_s)
+        except Exception as exc:  # a drawing fault must not end the mission
+            self.faults.failed("web update", exc)
 
     def between_ticks(self) -> None:
         self._run_commands()
@@ -214,7 +223,11 @@ class WebView:
 
     def _run_commands(self) -> None:
         for cmd in self.commands.take():
-            label, sent = execute(self.station, cmd, self.mission_time_s(), self.lockstep)
+            try:
+                label, sent = execute(self.station, cmd, self.mission_time_s(), self.lockstep)
+            except Exception as exc:  # the boundary: one command, never the station
+                self.faults.failed(f"web {cmd.kind}", exc)
+                label, sent = f"{LABELS.get(cmd.kind, cmd.kind)} failed: {exc}", []
             self.feedback = (label, sent)
             self.log(f"gcs: web: {label}")
 
@@ -246,8 +259,7 @@ class WebView:
         alert = alert_levels(
             nearest, clearance, SAFETY_DISTANCE_M, self.contact_m, self.obstacle_prohibited_m
         )
-        trapped = self.trapped_now(t)
-        alert[(alert == 0) & trapped] = 3
+        alert[(alert == 0) & self.trapped_now(t)] = 3  # violet: held in a concave trap
         err = self._tracking_error_m(scn, pos)
         self.trail.add(t, pos)
         frame = SceneFrame(
@@ -352,3 +364,10 @@ def start_web(
     note = "" if web.server.get_port() == port else f" (port {port} was busy)"
     log(f"gcs: web view at {web.url}{note} ({time.perf_counter() - t0:.1f} s to start)")
     return web
+
+
+def _mav_name(raw: Any) -> str:
+    """A MAVLink name field as text (bytes or str, NUL padding dropped)."""
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return str(raw).rstrip("\x00")

@@ -15,13 +15,13 @@ import pytest
 from pymavlink.dialects.v20 import common as m
 from sitl import CLI, child_process, short_paper_dynamic
 
-from gcs.station import MISSION_MODE, GroundStation, StationError
-from protocol.mavlink import param_set_message
+from gcs.station import GroundStation, StationError
+from protocol.mavlink import FORMATION_MODE, param_set_message
 from protocol.ports import PortPlan, free_port_offset
 from world.scenario import load_scenario
 
 ARM = m.MAV_CMD_COMPONENT_ARM_DISARM
-FORMATION = (float(m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), *map(float, MISSION_MODE))
+FORMATION = (float(m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), *map(float, FORMATION_MODE))
 
 
 def _until(gs: GroundStation, cond: Callable[[], bool], what: str, timeout_s: float) -> None:
@@ -62,7 +62,7 @@ def test_formation_start_arms_again_a_vehicle_that_disarmed_while_waiting(
                 gs.command_all(m.MAV_CMD_DO_SET_MODE, FORMATION, "formation start", retry_s=2.0)
             assert str(refused.value) == (
                 "vehicles [1] did not accept formation start: "
-                "vehicle 1 disarmed, last said 'Mission rejected: not armed'"
+                "vehicle 1 disarmed, last said 'Formation rejected: not armed'"
             )
             gs.command_all(
                 m.MAV_CMD_DO_SET_MODE, FORMATION, "formation start", retry_s=60.0, rearm=True

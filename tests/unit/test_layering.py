@@ -40,6 +40,7 @@ PURE = (
     "protocol/keys.py",
     "protocol/payloads.py",
     "protocol/mavlink.py",
+    "protocol/mavlink_ext.py",
     "protocol/frames.py",
     "protocol/impair.py",
 )
@@ -49,7 +50,6 @@ NOT_YET_SPLIT = {
     "gcs/station.py",
     "protocol/mavlink.py",
     "protocol/payloads.py",
-    "results/plots.py",
     "swarm_sitl/cli.py",
     "swarm_sitl/procs.py",
     "vehicle_sim/node/process.py",

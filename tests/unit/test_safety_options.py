@@ -71,6 +71,7 @@ def _traj(err_last: float, trapped_last: bool, n: int = 3, samples: int = 600) -
     trapped[-1, 2] = trapped_last
     return {
         "t": t, "pos_enu_m": pos, "vel_enu_mps": np.zeros_like(pos), "slot_enu_m": slot,
+        "leader_pos_enu_m": np.zeros((samples, 3)),
         "avoiding": np.zeros((samples, n), dtype=bool), "trapped": trapped,
         "agent_pos_enu_m": pos.copy(),
     }
@@ -78,23 +79,23 @@ def _traj(err_last: float, trapped_last: bool, n: int = 3, samples: int = 600) -
 
 def test_completed_means_assembled_late_and_nobody_stuck() -> None:
     m = compute_metrics(_traj(0.05, False))
-    assert m["completed"] and not m["stuck_at_end"]
-    assert m["stuck_s"] == pytest.approx(100 * 0.02)
+    assert m.completed and not m.stuck_at_end
+    assert m.stuck_s == pytest.approx(100 * 0.02)
     # assembled earlier in the last window, off at the very end: still completed
-    assert compute_metrics(_traj(3.0, False))["completed"]
+    assert compute_metrics(_traj(3.0, False)).completed
     stuck = compute_metrics(_traj(0.05, True))
-    assert stuck["stuck_at_end"] and not stuck["completed"]
+    assert stuck.stuck_at_end and not stuck.completed
     never = _traj(0.05, False)
     late = never["t"] >= never["t"][-1] - COMPLETION_WINDOW_S
     never["pos_enu_m"][late, 0, 0] = 0.5  # vehicle 1 never back in the last window
-    assert not compute_metrics(never)["completed"]
+    assert not compute_metrics(never).completed
 
 
 def test_without_the_filter_flags_the_safety_metrics_are_zero() -> None:
     tr = _traj(0.05, False)
     del tr["trapped"]
     m = compute_metrics(tr)
-    assert m["stuck_s"] == 0.0 and m["filter_active_s"] == 0.0 and not m["stuck_at_end"]
+    assert m.stuck_s == 0.0 and m.filter_active_s == 0.0 and not m.stuck_at_end
 
 
 @pytest.mark.parametrize("cmd", ["run", "compare", "gcs", "launch", "sweep"])

@@ -68,10 +68,10 @@ def test_with_the_filter_no_generated_world_sees_a_collision_or_a_zone_entry(tmp
     """The safety claim on worlds that start safe (world.generate): zero contacts
     and zero prohibited-zone entries, whatever the world."""
     scn = _load(generate_world(seed, 0, SMALL), tmp_path / str(seed))
-    traj = simulate(scn, "proposed", safety=True).as_arrays(scn)
+    traj = simulate(scn, "proposed", safety=True).trajectory(scn)
     m = compute_metrics(traj, metric_params(scn))
-    assert m["collisions"] == 0
-    assert m["safety_violations"] == 0, m
+    assert m.collisions == 0
+    assert m.safety_violations == 0, m
 
 
 CUP_WORLD = """
@@ -117,14 +117,14 @@ def cup_world(tmp_path: Path):
 
 def test_a_formation_flown_into_a_u_cup_is_trapped_gets_out_and_rejoins(cup_world):
     scn = cup_world
-    off = simulate(scn, "proposed", safety=False, duration_s=30.0).as_arrays(scn)
-    assert compute_metrics(off, metric_params(scn))["collisions"] > 0  # the paper's law: through
-    traj = simulate(scn, "proposed", safety=True).as_arrays(scn)
+    off = simulate(scn, "proposed", safety=False, duration_s=30.0).trajectory(scn)
+    assert compute_metrics(off, metric_params(scn)).collisions > 0  # the paper's law: through
+    traj = simulate(scn, "proposed", safety=True).trajectory(scn)
     m = compute_metrics(traj, metric_params(scn))
-    assert m["collisions"] == 0 and m["safety_violations"] == 0
-    assert m["stuck_s"] > 0.0, "the trap was not detected"
-    assert not m["stuck_at_end"] and m["completed"], m
-    assert traj["trapped"][:, :].any(axis=0).sum() >= 2  # several vehicles took the way out
+    assert m.collisions == 0 and m.safety_violations == 0
+    assert m.stuck_s > 0.0, "the trap was not detected"
+    assert not m.stuck_at_end and m.completed, m
+    assert traj.trapped is not None and traj.trapped.any(axis=0).sum() >= 2  # several took the way out
 
 
 def _pen() -> list[Obstacle]:

@@ -34,6 +34,7 @@ from vehicle_sim.autopilot.modes import Mode
 from vehicle_sim.formation.law import AgentState, LeaderState
 
 if TYPE_CHECKING:
+    from protocol.faults import InputFaults
     from vehicle_sim.autopilot import parameters
     from vehicle_sim.autopilot.modes import AutopilotState
     from vehicle_sim.core.params import VehicleParams
@@ -69,6 +70,7 @@ class ClockLoops:
     if TYPE_CHECKING:  # provided by VehicleProcess
         vid: int
         params: VehicleParams
+        faults: InputFaults
         clock: Callable[[], float]
         ap: AutopilotState
         state: OnboardState
@@ -128,10 +130,13 @@ class ClockLoops:
                 if fl.on_tick is None:  # stopping: the links are about to close
                     return
                 if tick is None:
-                    fl.rejected["tick"] += 1
+                    fl.inbox.rejected["tick"] += 1
                     return
-                fl.ticks.append(tick)
-                self._run_due_ticks(fl)
+                fl.inbox.ticks.append(tick)
+                try:
+                    self._run_due_ticks(fl)
+                except Exception as exc:  # on zenoh's thread: say so, never vanish
+                    self.faults.failed("ClockTick", exc)
 
         with lock:
             self.publish_state()
@@ -164,8 +169,8 @@ class ClockLoops:
     def _run_due_ticks(self, fl: FleetLink) -> None:
         """Step every tick that is due, in order (the caller holds the lock)."""
         while True:
-            tick_msg = next((t for t in fl.ticks if t.tick == self.tick), None)
-            fl.ticks = [t for t in fl.ticks if t.tick > self.tick]
+            tick_msg = next((t for t in fl.inbox.ticks if t.tick == self.tick), None)
+            fl.inbox.ticks = [t for t in fl.inbox.ticks if t.tick > self.tick]
             if tick_msg is None:
                 return
             self.handle_mavlink()  # commands sent before this tick apply to it
@@ -226,7 +231,7 @@ class ClockLoops:
     def _in_mission(self) -> bool:
         """Armed, with a mission clock, and within the scenario's duration."""
         fl = self.fleet_link
-        scn = fl.scenario if fl is not None else None
+        scn = fl.inbox.scenario if fl is not None else None
         return (
             self.ap.armed
             and scn is not None
@@ -258,7 +263,7 @@ class ClockLoops:
     def _realtime_inputs(self, fl: FleetLink) -> FormationInputs | None:
         """The latest leader, neighbour and proximity data, brought to the
         estimated mission time (each message is a linear motion sample)."""
-        for arrived_mono_s, ls in fl.leader_arrivals:
+        for arrived_mono_s, ls in fl.inbox.leader_arrivals:
             self.last_leader_arrival_s = self.t_s
             if ls.t_s < self.last_leader_mission_t_s - 1.0:
                 self.mission_offset_s = None  # a new mission clock (a restarted station)
@@ -269,11 +274,11 @@ class ClockLoops:
                 self.mission_offset_s = cand
             if ls.sent_mono_s > 0.0:  # zenoh transport latency (same host, same clock)
                 self.leader_latency_ms.append((arrived_mono_s - ls.sent_mono_s) * 1000.0)
-        fl.leader_arrivals.clear()
-        if fl.leader is None:
+        fl.inbox.leader_arrivals.clear()
+        if fl.inbox.leader is None:
             return None  # no leader yet: the autopilot holds
         t = self.world_t_s
-        ls = fl.leader
+        ls = fl.inbox.leader
         d = t - ls.t_s
         # unrolled (every tick): p + v d + a d^2 / 2 and v + a d per axis
         (px, py, pz), (vx, vy, vz) = ls.pos_enu_m, ls.vel_enu_mps
@@ -287,7 +292,7 @@ class ClockLoops:
             (vx + ax * d, vy + ay * d, vz + az * d),
             ls.acc_enu_mps2,
         )
-        prox = fl.proximity
+        prox = fl.inbox.proximity
         if self._others[0] is not prox:  # once per proximity message
             got = sorted(prox.positions) if prox is not None else []
             vel = dict(prox.velocities) if prox is not None else {}
@@ -305,7 +310,7 @@ class ClockLoops:
             ]
         agents = {}
         timeout_s = self.tunables().autopilot.neighbour_timeout_s
-        for j, st in fl.latest_neighbour.items():
+        for j, st in fl.inbox.latest_neighbour.items():
             dj = t - st.t_s
             if dj > timeout_s:
                 continue  # a lost neighbour leaves the consensus term
