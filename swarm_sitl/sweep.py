@@ -14,6 +14,7 @@ generated meshes) into DIR/worlds/, so any world can be replayed with `run` or
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 import time
@@ -127,6 +128,8 @@ def run_sweep(
             else (lambda ts: _pool_results(ts, workers))
         )
     world_dir = out_dir / "worlds"
+    world_dir.mkdir(parents=True, exist_ok=True)
+    partial = (out_dir / "sweep.partial.jsonl").open("w")  # a stopped sweep keeps its worlds
     rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     with Progress(
@@ -145,8 +148,12 @@ def run_sweep(
             path = write_world(world, world_dir)
             m = res["metrics"]
             rows.append({"scenario": str(path), "seed": world.seed, "metrics": m})
+            partial.write(json.dumps(json_ready(rows[-1])) + "\n")
+            partial.flush()
             failures += int(bool(m["collisions"] or m["safety_violations"] or not m["completed"]))
             bar.update(job, advance=1, note=f"{failures} failing")
+    partial.close()
+    (out_dir / "sweep.partial.jsonl").unlink()
     wall = time.perf_counter() - t0
     rows.sort(key=lambda r: r["scenario"])
     sweep = {

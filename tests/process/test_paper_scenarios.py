@@ -206,6 +206,20 @@ def test_the_readme_results_table_is_a_fresh_run(runs):
     for scenario in SCENARIOS:
         table = (runs[scenario] / "comparison.md").read_text()
         rows = [line for line in table.splitlines() if line.startswith(f"| {scenario} ")]
-        assert len(rows) == len(METHODS)
+        assert len(rows) == len(METHODS) + 1  # and the paper's law with the safety filter
         for row in rows:
             assert row in readme, f"README.md lacks the fresh row:\n{row}"
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_the_safety_filter_costs_at_most_10_percent_and_touches_nothing(runs, scenario):
+    """compare's middle row: the paper's law with the safety filter, against the
+    paper's law (issue 16's target: at most 10 % on avoidance time and tracking
+    error, no contact, no zone entered)."""
+    plain = _metrics(runs, scenario, "proposed")
+    filtered = json.loads((runs[scenario] / "proposed-filter" / "metrics.json").read_text())
+    assert filtered["safety"] is True and plain["safety"] is False
+    for key in ("avoidance_time_s", "max_tracking_error_m"):
+        assert filtered[key] <= 1.10 * plain[key], key
+    assert filtered["collisions"] == 0 and filtered["safety_violations"] == 0
+    assert filtered["completed"] and not filtered["stuck_at_end"]
