@@ -27,7 +27,7 @@ RATE_LIMIT_RADPS: Final = 100.0
 ESTIMATE_LIMIT_MPS2: Final = 1.0e3
 REPORT_LIMIT: Final = 1.0e7
 """Latencies (ms), lags (ms) and CPU shares (%) above this are not measurements."""
-AVOID_FLAGS_MAX: Final = int(FormAvd.AVOIDING | FormAvd.NEAR_VEHICLE | FormAvd.NEAR_OBSTACLE)
+AVOID_FLAGS_MAX: Final = sum(int(flag) for flag in FormAvd)  # every defined bit
 
 
 def _finite(*values: float) -> bool:
