@@ -1,4 +1,6 @@
-"""MAVLink 2 conventions: dialect, system/component ids, PX4 flight modes, parameters.
+"""MAVLink 2 conventions: dialect, system/component ids, datagrams; the one place
+to import them from (PX4 flight modes live in protocol.px4_modes, the parameter
+encoding in protocol.mavlink_params, and both are re-exported here).
 
 Dialect: `mavlink2` is pymavlink's MAVLink 2 `common` dialect. Everything our
 vehicles and ground station exchange is in common (HEARTBEAT, COMMAND_LONG/ACK,
@@ -16,48 +18,42 @@ system 250, component 190 (MAV_COMP_ID_MISSIONPLANNER, the usual GCS component).
 pymavlink's default use 255, so our station can share a network with any of them
 without two systems claiming one id; and it lies above every vehicle id.
 
-Flight modes: HEARTBEAT.autopilot = MAV_AUTOPILOT_PX4 and the PX4 custom-mode
-layout `custom_mode = main << 16 | sub << 24` (both MAVSDK and pymavlink/MAVProxy
-decode it for PX4; see shared/notes/mavlink-clients.md). `mode_name` gives the
-names QGroundControl shows ("Hold", "Position", ...), `mavsdk_flight_mode` the
-names of MAVSDK's FlightMode enum. Formation flight is presented as PX4 presents a
-companion-provided ("external") mode: AUTO with sub mode EXTERNAL1 (11), named
-"Formation" in AVAILABLE_MODES (`FORMATION_MODE`); MAVSDK's FlightMode has no member
-for external modes (UNKNOWN). Mission (AUTO.MISSION) is the uploaded mission.
-`STANDARD_MODES` maps our modes to MAV_STANDARD_MODE (as PX4 maps a multicopter's).
-
 Messages newer than pymavlink 2.4.50's common (PROTOCOL_VERSION, AVAILABLE_MODES,
 CURRENT_MODE, the opaque mission ids...) are protocol.mavlink_ext's, registered on import.
-
-Parameters: bytewise encoding (PX4, QGC, MAVSDK; not ArduPilot's C cast): an
-integer's little-endian bytes are carried in the 4 bytes of the float
-`param_value`. A Python float cannot hold every such bit pattern: one that is a
-*signalling* NaN (int32 values -8388607..-4194305 and 2139095041..2143289343, and
-the uint32 values with those bits) is quieted (bit 22 set) by the float32 ->
-float64 -> float32 round trip inside pymavlink's pack and unpack, which changes the
-integer (verified with pymavlink 2.4.50 on x86-64). So: `param_encode` refuses such values, `param_value_message`
-and `param_set_message` build messages that put the exact bytes on the wire, and
-`param_value_bytes` reads the exact bytes back from a received message's buffer.
 
 Pure: builds and parses values and messages; sends nothing.
 """
 
 from __future__ import annotations
 
-import enum
-import math
-import os
-import struct
 from typing import Final
 
-os.environ.setdefault("MAVLINK20", "1")
-
-# imported after MAVLINK20 is set, so mavutil (if imported later) agrees on MAVLink 2
-from pymavlink.dialects.v20 import common as mavlink2
-
-from protocol import mavlink_ext
-
-mavlink_ext.register()  # newer messages and fields decode with every parser of the project
+from protocol.mavlink_dialect import mavlink2
+from protocol.mavlink_params import (
+    PARAM_ID_MAX,
+    PARAM_TYPES,
+    ParamValue,
+    param_bytes,
+    param_decode,
+    param_encode,
+    param_id_str,
+    param_set_message,
+    param_value_bytes,
+    param_value_message,
+)
+from protocol.px4_modes import (
+    FORMATION_MODE,
+    MISSION_MODE,
+    STANDARD_MODES,
+    PX4AutoSubMode,
+    PX4MainMode,
+    PX4Mode,
+    decode_px4_custom_mode,
+    mavsdk_flight_mode,
+    mode_name,
+    px4_custom_mode,
+    px4_mode_from_do_set_mode,
+)
 
 # ---------------------------------------------------------------- datagrams
 
@@ -196,407 +192,6 @@ def heartbeat_base_mode(armed: bool) -> int:
     return int(mode)
 
 
-# ---------------------------------------------------------------- PX4 custom modes
-
-
-class PX4MainMode(enum.IntEnum):
-    """PX4 main modes (px4_custom_mode.h). ACRO is decoded but not offered."""
-
-    MANUAL = 1
-    ALTCTL = 2
-    POSCTL = 3
-    AUTO = 4
-    ACRO = 5
-    OFFBOARD = 6
-    STABILIZED = 7
-
-
-class PX4AutoSubMode(enum.IntEnum):
-    """PX4 sub modes of AUTO."""
-
-    READY = 1
-    TAKEOFF = 2
-    LOITER = 3  # "Hold"
-    MISSION = 4
-    RTL = 5
-    LAND = 6
-    EXTERNAL1 = 11
-    """PX4's first external (companion-provided) mode: our formation flight."""
-
-
-class PX4Mode(enum.Enum):
-    """The flight modes our vehicles present, as (main, sub); sub 0 outside AUTO."""
-
-    MANUAL = (PX4MainMode.MANUAL, 0)
-    ALTCTL = (PX4MainMode.ALTCTL, 0)
-    POSCTL = (PX4MainMode.POSCTL, 0)
-    READY = (PX4MainMode.AUTO, PX4AutoSubMode.READY)
-    TAKEOFF = (PX4MainMode.AUTO, PX4AutoSubMode.TAKEOFF)
-    HOLD = (PX4MainMode.AUTO, PX4AutoSubMode.LOITER)
-    MISSION = (PX4MainMode.AUTO, PX4AutoSubMode.MISSION)
-    FORMATION = (PX4MainMode.AUTO, PX4AutoSubMode.EXTERNAL1)
-    RTL = (PX4MainMode.AUTO, PX4AutoSubMode.RTL)
-    LAND = (PX4MainMode.AUTO, PX4AutoSubMode.LAND)
-    OFFBOARD = (PX4MainMode.OFFBOARD, 0)
-    STABILIZED = (PX4MainMode.STABILIZED, 0)
-
-    @property
-    def main(self) -> int:
-        return int(self.value[0])
-
-    @property
-    def sub(self) -> int:
-        return int(self.value[1])
-
-    @property
-    def custom_mode(self) -> int:
-        """HEARTBEAT.custom_mode of this mode."""
-        return px4_custom_mode(self.main, self.sub)
-
-    @property
-    def display_name(self) -> str:
-        """The name QGroundControl shows, e.g. "Hold"."""
-        return mode_name(self.main, self.sub)
-
-    @classmethod
-    def from_main_sub(cls, main: int, sub: int) -> PX4Mode | None:
-        """The presented mode with these numbers (sub ignored outside AUTO), or None."""
-        key = (main, sub if main == PX4MainMode.AUTO else 0)
-        for mode in cls:
-            if (mode.main, mode.sub) == key:
-                return mode
-        return None
-
-
-# Names QGroundControl shows for PX4 (main, sub); sub is ignored outside AUTO, as
-# MAVSDK and pymavlink ignore it.
-_QGC_NAMES: Final[dict[tuple[int, int], str]] = {
-    (PX4MainMode.MANUAL, 0): "Manual",
-    (PX4MainMode.ALTCTL, 0): "Altitude",
-    (PX4MainMode.POSCTL, 0): "Position",
-    (PX4MainMode.AUTO, PX4AutoSubMode.READY): "Ready",
-    (PX4MainMode.AUTO, PX4AutoSubMode.TAKEOFF): "Takeoff",
-    (PX4MainMode.AUTO, PX4AutoSubMode.LOITER): "Hold",
-    (PX4MainMode.AUTO, PX4AutoSubMode.MISSION): "Mission",
-    (PX4MainMode.AUTO, PX4AutoSubMode.EXTERNAL1): "Formation",
-    (PX4MainMode.AUTO, PX4AutoSubMode.RTL): "Return",
-    (PX4MainMode.AUTO, PX4AutoSubMode.LAND): "Land",
-    (PX4MainMode.ACRO, 0): "Acro",
-    (PX4MainMode.OFFBOARD, 0): "Offboard",
-    (PX4MainMode.STABILIZED, 0): "Stabilized",
-}
-
-# MAVSDK's FlightMode (core/flight_mode.cpp, to_flight_mode_from_px4_mode) as the
-# Python telemetry enum spells it.
-_MAVSDK_NAMES: Final[dict[tuple[int, int], str]] = {
-    (PX4MainMode.MANUAL, 0): "MANUAL",
-    (PX4MainMode.ALTCTL, 0): "ALTCTL",
-    (PX4MainMode.POSCTL, 0): "POSCTL",
-    (PX4MainMode.AUTO, PX4AutoSubMode.READY): "READY",
-    (PX4MainMode.AUTO, PX4AutoSubMode.TAKEOFF): "TAKEOFF",
-    (PX4MainMode.AUTO, PX4AutoSubMode.LOITER): "HOLD",
-    (PX4MainMode.AUTO, PX4AutoSubMode.MISSION): "MISSION",
-    (PX4MainMode.AUTO, PX4AutoSubMode.RTL): "RETURN_TO_LAUNCH",
-    (PX4MainMode.AUTO, PX4AutoSubMode.LAND): "LAND",
-    (PX4MainMode.ACRO, 0): "ACRO",
-    (PX4MainMode.OFFBOARD, 0): "OFFBOARD",
-    (PX4MainMode.STABILIZED, 0): "STABILIZED",
-}
-
-
-FORMATION_MODE: Final = (int(PX4MainMode.AUTO), int(PX4AutoSubMode.EXTERNAL1))
-"""(main, sub) of formation flight: DO_SET_MODE p2, p3 (the ground station's start)."""
-MISSION_MODE: Final = (int(PX4MainMode.AUTO), int(PX4AutoSubMode.MISSION))
-
-STANDARD_MODES: Final[dict[PX4Mode, int]] = {
-    PX4Mode.POSCTL: mavlink2.MAV_STANDARD_MODE_POSITION_HOLD,
-    PX4Mode.TAKEOFF: mavlink2.MAV_STANDARD_MODE_TAKEOFF,
-    PX4Mode.LAND: mavlink2.MAV_STANDARD_MODE_LAND,
-    PX4Mode.RTL: mavlink2.MAV_STANDARD_MODE_SAFE_RECOVERY,
-    PX4Mode.MISSION: mavlink2.MAV_STANDARD_MODE_MISSION,
-}
-"""MAV_STANDARD_MODE of the presented modes that are standard ones (PX4, multicopter);
-the others (Hold, Offboard, Formation) are NON_STANDARD and named in AVAILABLE_MODES."""
-
-
-def _byte(what: str, x: int) -> int:
-    if isinstance(x, bool) or not isinstance(x, int) or not 0 <= x <= 255:
-        raise ValueError(f"{what} must be an int in 0..255, got {x!r}")
-    return int(x)
-
-
-def px4_custom_mode(main: int, sub: int = 0) -> int:
-    """HEARTBEAT.custom_mode for PX4 main/sub mode: `main << 16 | sub << 24`."""
-    return _byte("main mode", main) << 16 | _byte("sub mode", sub) << 24
-
-
-def decode_px4_custom_mode(custom_mode: int) -> tuple[int, int]:
-    """(main, sub) from a uint32 custom_mode; the low 16 (reserved) bits are ignored."""
-    if isinstance(custom_mode, bool) or not isinstance(custom_mode, int):
-        raise ValueError(f"custom_mode must be an int, got {type(custom_mode).__name__}")
-    if not 0 <= custom_mode <= 0xFFFFFFFF:
-        raise ValueError(f"custom_mode {custom_mode} is not a uint32")
-    return (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
-
-
-def _key(main: int, sub: int) -> tuple[int, int]:
-    return (main, sub if main == PX4MainMode.AUTO else 0)
-
-
-def mode_name(main: int, sub: int = 0) -> str:
-    """The name QGroundControl shows for a PX4 mode ("Hold", "Position", "Offboard",
-    "Takeoff", "Land", "Return", "Mission", ...); "Unknown" for any other pair."""
-    return _QGC_NAMES.get(_key(main, sub), "Unknown")
-
-
-def mavsdk_flight_mode(main: int, sub: int = 0) -> str:
-    """The member name of MAVSDK's telemetry FlightMode for a PX4 mode ("HOLD",
-    "POSCTL", "RETURN_TO_LAUNCH", ...); "UNKNOWN" for any other pair."""
-    return _MAVSDK_NAMES.get(_key(main, sub), "UNKNOWN")
-
-
-def px4_mode_from_do_set_mode(param1: float, param2: float, param3: float) -> PX4Mode | None:
-    """The presented mode a MAV_CMD_DO_SET_MODE (176) asks for, or None.
-
-    param1 is a base mode that must have CUSTOM_MODE_ENABLED (MAVSDK sends 129,
-    MAVProxy what the user typed); param2 the PX4 main mode, param3 the sub mode
-    (NaN, "unset" in MAVLink, counts as 0). None: not a custom-mode request, not
-    whole numbers, or not a mode we present (answer MAV_RESULT_DENIED/UNSUPPORTED).
-    """
-    if not (math.isfinite(param1) and math.isfinite(param2)):
-        return None
-    sub_f = 0.0 if math.isnan(param3) else param3
-    if not math.isfinite(sub_f):
-        return None
-    if any(p != int(p) or not 0 <= p <= 255 for p in (param1, param2, sub_f)):
-        return None
-    if not int(param1) & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-        return None
-    return PX4Mode.from_main_sub(int(param2), int(sub_f))
-
-
-# ---------------------------------------------------------------- parameters
-
-PARAM_ID_MAX: Final = 16
-ParamValue = int | float
-
-_INT_FORMATS: Final[dict[int, str]] = {
-    mavlink2.MAV_PARAM_TYPE_UINT8: "<B",
-    mavlink2.MAV_PARAM_TYPE_INT8: "<b",
-    mavlink2.MAV_PARAM_TYPE_UINT16: "<H",
-    mavlink2.MAV_PARAM_TYPE_INT16: "<h",
-    mavlink2.MAV_PARAM_TYPE_UINT32: "<I",
-    mavlink2.MAV_PARAM_TYPE_INT32: "<i",
-}
-PARAM_TYPES: Final = frozenset({*_INT_FORMATS, mavlink2.MAV_PARAM_TYPE_REAL32})
-
-
-def param_id_str(name: str | bytes) -> str:
-    """A validated parameter id: 1..16 printable ASCII characters.
-
-    Bytes are read as they come off the wire: up to the first NUL (16 characters
-    leave no room for one, which MAVLink allows).
-    """
-    if isinstance(name, bytes | bytearray):
-        raw = bytes(name).split(b"\x00", 1)[0]
-        try:
-            name = raw.decode("ascii")
-        except UnicodeDecodeError:
-            raise ValueError(f"param id {raw!r} is not ASCII") from None
-    if not isinstance(name, str):
-        raise ValueError(f"param id must be str or bytes, got {type(name).__name__}")
-    if not 1 <= len(name) <= PARAM_ID_MAX:
-        raise ValueError(f"param id {name!r} must be 1..{PARAM_ID_MAX} characters")
-    if not (name.isascii() and name.isprintable()):
-        raise ValueError(f"param id {name!r} must be printable ASCII")
-    return name
-
-
-def _check_param_type(param_type: int) -> None:
-    if param_type not in PARAM_TYPES:
-        raise ValueError(
-            f"param type {param_type!r} is not carried in a 4-byte param_value "
-            "(INT8/16/32, UINT8/16/32, REAL32)"
-        )
-
-
-def param_bytes(value: ParamValue, param_type: int) -> bytes:
-    """The exact 4 bytes of `param_value` for `value` (bytewise encoding).
-
-    Integers go little-endian into the low bytes, the rest zero (as a zeroed
-    mavlink_param_union_t leaves them); REAL32 is the float32. Raises ValueError
-    for a value out of its type's range, a non-finite REAL32 or a bool.
-    """
-    _check_param_type(param_type)
-    if isinstance(value, bool):
-        raise ValueError("param value must be a number, not a bool")
-    fmt = _INT_FORMATS.get(param_type)
-    if fmt is None:  # REAL32
-        if not isinstance(value, int | float):
-            raise ValueError(f"REAL32 param value must be a number, got {type(value).__name__}")
-        f = float(value)
-        if not math.isfinite(f):
-            raise ValueError(f"REAL32 param value {f!r} is not finite")
-        try:
-            return struct.pack("<f", f)
-        except OverflowError:
-            raise ValueError(f"REAL32 param value {f!r} is out of float32 range") from None
-    if not isinstance(value, int):
-        raise ValueError(f"integer param value must be an int, got {type(value).__name__}")
-    try:
-        packed = struct.pack(fmt, value)
-    except struct.error:
-        raise ValueError(
-            f"param value {value} does not fit {fmt[1]!r} (type {param_type})"
-        ) from None
-    return packed.ljust(4, b"\x00")
-
-
-def _survives_float(raw: bytes) -> bool:
-    return struct.pack("<f", struct.unpack("<f", raw)[0]) == raw
-
-
-def param_encode(value: ParamValue, param_type: int) -> float:
-    """The float for `param_value` that carries `value` bytewise.
-
-    Raises ValueError for the integers whose bytes form a signalling NaN: no Python
-    float carries them through pymavlink; send those with `param_value_message` /
-    `param_set_message`, which always put the exact bytes on the wire.
-    """
-    raw = param_bytes(value, param_type)
-    if not _survives_float(raw):
-        raise ValueError(
-            f"param value {value} is a signalling-NaN bit pattern that a Python float "
-            "cannot carry; use param_value_message/param_set_message"
-        )
-    return float(struct.unpack("<f", raw)[0])
-
-
-def param_decode(value: float | bytes, param_type: int) -> ParamValue:
-    """The value carried by `param_value`, given as its float or (exact) its 4 bytes.
-
-    Integers are read from the low bytes of their width (padding ignored). REAL32
-    is returned as a float, NaN included (the caller decides whether to accept it).
-    For a received message pass `param_value_bytes(msg)`: `msg.param_value` has
-    already lost signalling-NaN bit patterns.
-    """
-    _check_param_type(param_type)
-    if isinstance(value, bytes | bytearray):
-        raw = bytes(value)
-        if len(raw) != 4:
-            raise ValueError(f"param_value has {len(raw)} bytes, expected 4")
-    else:
-        try:
-            raw = struct.pack("<f", value)
-        except (OverflowError, struct.error):
-            raise ValueError(f"param_value {value!r} is not a float32") from None
-    fmt = _INT_FORMATS.get(param_type)
-    if fmt is None:
-        return float(struct.unpack("<f", raw)[0])
-    size = struct.calcsize(fmt)
-    return int(struct.unpack(fmt, raw[:size])[0])
-
-
-_HEADER_LEN: Final = {0xFD: 10, 0xFE: 6}  # MAVLink 2 / MAVLink 1 magic -> header bytes
-
-
-def param_value_bytes(msg: mavlink2.MAVLink_message) -> bytes:
-    """The exact 4 bytes of `param_value` of a received PARAM_VALUE or PARAM_SET.
-
-    Read from the frame pymavlink keeps (`get_msgbuf()`); param_value is the first
-    payload field of both messages. A MAVLink 2 payload truncated by trailing-zero
-    stripping is padded back with zeros. A message that was built, not received,
-    has no frame: then its float is packed.
-    """
-    if msg.get_type() not in ("PARAM_VALUE", "PARAM_SET"):
-        raise ValueError(f"{msg.get_type()} has no param_value")
-    raw_value = getattr(msg, "param_value_raw", None)
-    if isinstance(raw_value, bytes):
-        return raw_value
-    buf = msg.get_msgbuf()
-    if buf:
-        header = _HEADER_LEN.get(buf[0])
-        if header is not None:
-            payload_len = buf[1]
-            payload = bytes(buf[header : header + payload_len])
-            return payload[:4].ljust(4, b"\x00")
-    return struct.pack("<f", msg.param_value)
-
-
-def _id_bytes(param_id: str | bytes) -> bytes:
-    return param_id_str(param_id).encode("ascii")
-
-
-class _ExactParamValue(mavlink2.MAVLink_param_value_message):
-    """PARAM_VALUE whose param_value is packed from `param_value_raw` bytes."""
-
-    def __init__(
-        self, raw: bytes, param_id: bytes, param_type: int, param_count: int, param_index: int
-    ) -> None:
-        super().__init__(
-            param_id=param_id,
-            param_value=struct.unpack("<f", raw)[0],
-            param_type=param_type,
-            param_count=param_count,
-            param_index=param_index,
-        )
-        self.param_value_raw = raw
-
-    def pack(self, mav: mavlink2.MAVLink, force_mavlink1: bool = False) -> bytes:
-        rest = self.unpacker.pack(
-            0.0, self.param_count, self.param_index, self._param_id_raw, self.param_type
-        )[4:]
-        return self._pack(mav, self.crc_extra, self.param_value_raw + rest, force_mavlink1)
-
-
-class _ExactParamSet(mavlink2.MAVLink_param_set_message):
-    """PARAM_SET whose param_value is packed from `param_value_raw` bytes."""
-
-    def __init__(
-        self,
-        raw: bytes,
-        target_system: int,
-        target_component: int,
-        param_id: bytes,
-        param_type: int,
-    ) -> None:
-        super().__init__(
-            target_system=target_system,
-            target_component=target_component,
-            param_id=param_id,
-            param_value=struct.unpack("<f", raw)[0],
-            param_type=param_type,
-        )
-        self.param_value_raw = raw
-
-    def pack(self, mav: mavlink2.MAVLink, force_mavlink1: bool = False) -> bytes:
-        rest = self.unpacker.pack(
-            0.0, self.target_system, self.target_component, self._param_id_raw, self.param_type
-        )[4:]
-        return self._pack(mav, self.crc_extra, self.param_value_raw + rest, force_mavlink1)
-
-
-# Both exact packers assume param_value is the first (float) wire field.
-assert mavlink2.MAVLink_param_value_message.unpacker.format.startswith("<f")
-assert mavlink2.MAVLink_param_set_message.unpacker.format.startswith("<f")
-
-
-def param_value_message(
-    param_id: str, value: ParamValue, param_type: int, param_count: int, param_index: int
-) -> mavlink2.MAVLink_param_value_message:
-    """A PARAM_VALUE that carries `value` bit-exact (send it with `mav.send(msg)`)."""
-    raw = param_bytes(value, param_type)
-    return _ExactParamValue(raw, _id_bytes(param_id), param_type, param_count, param_index)
-
-
-def param_set_message(
-    target_system: int, target_component: int, param_id: str, value: ParamValue, param_type: int
-) -> mavlink2.MAVLink_param_set_message:
-    """A PARAM_SET that carries `value` bit-exact (send it with `mav.send(msg)`)."""
-    raw = param_bytes(value, param_type)
-    return _ExactParamSet(raw, target_system, target_component, _id_bytes(param_id), param_type)
-
-
 __all__ = [
     "AUTOPILOT_COMPID",
     "AUTOPILOT_TYPE",
@@ -621,6 +216,7 @@ __all__ = [
     "PX4AutoSubMode",
     "PX4MainMode",
     "PX4Mode",
+    "ParamValue",
     "check_vehicle_sysid",
     "decode_px4_custom_mode",
     "heartbeat_base_mode",

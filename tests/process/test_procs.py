@@ -25,13 +25,12 @@ from pathlib import Path
 
 import pytest
 
+from swarm_sitl.proc_table import listening_ports, pids_in_group
 from swarm_sitl.procs import (
     ChildSpec,
     StopRequested,
     Supervisor,
     install_signal_handlers,
-    listening_ports,
-    pids_in_group,
 )
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")

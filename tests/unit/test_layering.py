@@ -41,6 +41,12 @@ PURE = (
     "protocol/payloads.py",
     "protocol/mavlink.py",
     "protocol/mavlink_ext.py",
+    "protocol/mavlink_dialect.py",
+    "protocol/mavlink_params.py",
+    "protocol/px4_modes.py",
+    "protocol/named_values.py",
+    "protocol/faults.py",
+    "protocol/fuzz.py",
     "protocol/frames.py",
     "protocol/impair.py",
 )
@@ -48,10 +54,8 @@ IMPURE = {"socket", "zenoh", "threading", "select", "subprocess", "asyncio", "vi
 MAX_LINES = 500
 NOT_YET_SPLIT = {
     "gcs/station.py",
-    "protocol/mavlink.py",
     "protocol/payloads.py",
     "swarm_sitl/cli.py",
-    "swarm_sitl/procs.py",
     "vehicle_sim/node/process.py",
 }
 """Files over MAX_LINES that wait for their split by role (issue 15); the list
