@@ -39,6 +39,7 @@ PURE = (
     "results",
     "protocol/keys.py",
     "protocol/payloads.py",
+    "protocol/payload_checks.py",
     "protocol/mavlink.py",
     "protocol/mavlink_ext.py",
     "protocol/mavlink_dialect.py",
@@ -54,7 +55,6 @@ IMPURE = {"socket", "zenoh", "threading", "select", "subprocess", "asyncio", "vi
 MAX_LINES = 500
 NOT_YET_SPLIT = {
     "gcs/station.py",
-    "protocol/payloads.py",
     "swarm_sitl/cli.py",
     "vehicle_sim/node/process.py",
 }
