@@ -33,8 +33,9 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from results.trajectory import SAFETY_DISTANCE_M, Trajectory
+from results.trajectory import Trajectory
 from world.obstacles import MeshDistance
+from world.scenario import SAFETY_DISTANCE_M
 
 ASSEMBLED_TOLERANCE_M = 0.1
 SWITCH_WINDOW_S = 10.0

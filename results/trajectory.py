@@ -41,11 +41,7 @@ import numpy as np
 
 from protocol.named_values import FormAvd
 from world.leader import slots_at
-from world.scenario import Scenario
-
-SAFETY_DISTANCE_M = 0.7
-"""The pairwise separation every formation must keep (paper-notes), drawn in
-the plots and the view, and checked by the metrics."""
+from world.scenario import SAFETY_DISTANCE_M, Scenario
 
 
 class TrajectoryError(ValueError):

@@ -41,12 +41,17 @@ from gcs.web.scene import (
 )
 from results.trajectory import Trajectory, TrajectoryError
 from vehicle_sim.formation.law import FormationGains
-from world.scenario import Scenario, ScenarioError, builtin_scenarios, load_scenario
+from world.scenario import (
+    SAFETY_DISTANCE_M,
+    Scenario,
+    ScenarioError,
+    builtin_scenarios,
+    load_scenario,
+)
 
 PERIOD_S = 0.05
 TRAIL_POINTS = 50
 TRAIL_PERIOD_S = 0.2
-SAFETY_DISTANCE_M = 0.7
 CONTACT_M = 0.06  # body_radius_m of the default airframe
 
 

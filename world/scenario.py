@@ -35,6 +35,9 @@ from world.route import RouteError, RouteTrajectory, UnloadedRoute
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 MESH_DIR = Path(__file__).parent / "meshes"
+SAFETY_DISTANCE_M = 0.7
+"""The separation every pair of vehicles must keep (the paper's requirement,
+paper-notes): the plots' and the browser view's line, and a metric."""
 MESH_SUFFIXES = (".stl", ".obj", ".ply", ".glb", ".gltf", ".off")
 
 Triple = tuple[float, float, float]

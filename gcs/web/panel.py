@@ -20,8 +20,8 @@ import viser.uplot as uplot
 from gcs.web.control import LABELS, WebCommand
 from gcs.web.scene import FleetScene, hex_colour
 from protocol.faults import InputFaults
+from world.scenario import SAFETY_DISTANCE_M
 
-SAFETY_DISTANCE_M = 0.7
 X_SECONDS = {"x": uplot.Scale(time=False)}
 """x is mission time in seconds, not a date."""
 

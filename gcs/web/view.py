@@ -48,7 +48,7 @@ from gcs.web.scene import (
 from protocol import frames
 from protocol.faults import InputFaults
 from protocol.mavlink import decode_px4_custom_mode, mavlink2, mode_name
-from world.scenario import Scenario
+from world.scenario import SAFETY_DISTANCE_M, Scenario
 
 if TYPE_CHECKING:
     from gcs.station import GroundStation
@@ -59,7 +59,6 @@ PANEL_PERIOD_S = 0.25
 PLOT_PERIOD_S = 0.5
 IDLE_PERIOD_S = 1.0  # scene refresh with no browser connected
 HISTORY_PERIOD_S = 0.25  # of mission time
-SAFETY_DISTANCE_M = 0.7
 
 
 def scene_for(server: viser.ViserServer, scn: Scenario, n: int | None = None) -> FleetScene:
