@@ -135,7 +135,6 @@ def launch(
     out = out_dir(str(out), out)
     status_path = out / STATUS_FILE
     status_path.unlink(missing_ok=True)  # an earlier run's
-    home = (scn.home.lat_deg, scn.home.lon_deg, scn.home.alt_m)
     fleet = fleet or f"fleet{port_offset}"
     common = ["--port-offset", str(port_offset), "--fleet", fleet, "--clock", clock]
     common += ["--speed", repr(speed)]
@@ -144,52 +143,38 @@ def launch(
     vehicle_args = ["--api-unsigned-loopback"] if api_unsigned_loopback else []
     if link_args:
         vehicle_args += link_args
+    gcs_argv = [*cli_command(), "gcs", str(scn.source), "--method", method, "--out", str(out)]
+    gcs_argv += [*common, *(web_args or [])]
     run = _Run(scn, plan, clock, speed, out, signing_key_file)
     with Supervisor() as sup, install_signal_handlers(sup):
         try:
-            gcs = sup.start(
-                ChildSpec(
-                    "gcs",
-                    [
-                        *cli_command(),
-                        "gcs",
-                        str(scn.source),
-                        "--method",
-                        method,
-                        "--out",
-                        str(out),
-                        *common,
-                        *(web_args or []),
-                    ],
-                )
-            )
-            for i, pos in enumerate(scn.initial_enu_m, start=1):
+            gcs = sup.start(ChildSpec("gcs", gcs_argv))
+            for i in range(1, scn.n_vehicles + 1):
                 seed = ["--link-seed", str(link_seed + i)] if link_args else []
-                sup.start(
-                    ChildSpec(
-                        f"vehicle-{i}",
-                        [
-                            *cli_command(),
-                            "vehicle",
-                            "--id",
-                            str(i),
-                            # "=" form: a negative coordinate is not an option
-                            "--start=" + ",".join(repr(c) for c in pos),
-                            # the fleet's geodetic origin, so the vehicles' positions and
-                            # a .plan route drawn in QGroundControl share one frame
-                            "--home=" + ",".join(repr(c) for c in home),
-                            *common,
-                            *vehicle_args,
-                            *seed,
-                        ],
-                        log_path=out / "logs" / f"vehicle-{i}.log",
-                    )
-                )
+                argv = [*_vehicle_argv(scn, i), *common, *vehicle_args, *seed]
+                sup.start(ChildSpec(f"vehicle-{i}", argv, log_path=out / "logs" / f"vehicle-{i}.log"))
             return run.supervise(sup, gcs)
         except StopRequested as stop:
             _say("stopping all processes")
             st = read_status(status_path)
             return 0 if st is not None and st.results_written else 128 + stop.signum
+
+
+def _vehicle_argv(scn: Scenario, i: int) -> list[str]:
+    """`swarm-sitl vehicle` for vehicle i of the scenario: its start and the
+    fleet's geodetic origin ("=" forms: a negative number is not an option)."""
+    pos = scn.initial_enu_m[i - 1]
+    home = (scn.home.lat_deg, scn.home.lon_deg, scn.home.alt_m)
+    return [
+        *cli_command(),
+        "vehicle",
+        "--id",
+        str(i),
+        "--start=" + ",".join(repr(c) for c in pos),
+        # the fleet's geodetic origin, so the vehicles' positions and a .plan
+        # route drawn in QGroundControl share one frame
+        "--home=" + ",".join(repr(c) for c in home),
+    ]
 
 
 class _Run:
