@@ -60,9 +60,27 @@ class VehicleLinkState:
         return now_s - self.last_heartbeat_s < HEARTBEAT_TIMEOUT_S
 
 
+def udp_socket(bind: tuple[str, int]) -> socket.socket:
+    """The hub's socket, bound: a fleet's telemetry piles up between two reads
+    (up to ~8 datagrams a tick per vehicle), so it asks for a large buffer (the
+    kernel caps it at rmem_max)."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+    try:
+        sock.bind(bind)
+    except OSError:
+        sock.close()
+        raise
+    sock.setblocking(False)
+    return sock
+
+
 @dataclass
 class MavHub:
-    bind: tuple[str, int]
+    """`sock`: the bound, non-blocking UDP socket (`udp_socket`, or a test's
+    stand-in with recvfrom / sendto / fileno / close); `MavHub.open` binds one."""
+
+    sock: Any
     tlog_dir: Path | None = None
     clock: Callable[[], float] = time.monotonic
     on_message: Callable[[int, Any], None] | None = None
@@ -73,13 +91,12 @@ class MavHub:
     are taken in (protocol.signing)."""
     log: Callable[[str], None] = lambda line: print(line, flush=True)
 
+    @classmethod
+    def open(cls, bind: tuple[str, int], **kwargs: Any) -> MavHub:
+        """A hub on a UDP socket bound to `bind` (OSError if it cannot be)."""
+        return cls(udp_socket(bind), **kwargs)
+
     def __post_init__(self) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        # a fleet's telemetry piles up between two reads (up to ~8 datagrams a
-        # tick per vehicle): ask for a large buffer (the kernel caps it at rmem_max)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
-        self.sock.bind(self.bind)
-        self.sock.setblocking(False)
         self.mav = make_parser(self.signing_key, GCS_SYSID, GCS_COMPID)
         # stateless between datagrams (parse_datagram) but for the signing streams
         self._rx = make_parser(self.signing_key)

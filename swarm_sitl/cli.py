@@ -210,7 +210,7 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
     gs = bound_checked(
         station_ports(plan),
         "gcs",
-        lambda: GroundStation(scn, args.method, plan, fleet, out, signing_key=key),
+        lambda: GroundStation.open(scn, args.method, plan, fleet, out, signing_key=key),
     )
     if key is not None:
         print("gcs: MAVLink 2 signing: all sent is signed, unsigned input refused", flush=True)

@@ -63,7 +63,7 @@ def _station_with_view(n_vehicles: int, folder: Path) -> tuple[Any, Any, Any]:
     path.write_text(text)
     scn = load_scenario(str(path))
     offset = free_port_offset(n_vehicles)
-    gs = GroundStation(scn, "proposed", PortPlan(offset), f"benchweb{offset}", None)
+    gs = GroundStation.open(scn, "proposed", PortPlan(offset), f"benchweb{offset}", None)
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         web_port = s.getsockname()[1]

@@ -13,7 +13,7 @@ m = mavlink2
 
 
 def test_the_hub_keeps_each_vehicles_armed_flag_and_last_statustext() -> None:
-    hub = MavHub(("127.0.0.1", 0))
+    hub = MavHub.open(("127.0.0.1", 0))
     port = hub.sock.getsockname()[1]
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     mav = make_parser(None, 3, AUTOPILOT_COMPID)

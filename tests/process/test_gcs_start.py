@@ -39,7 +39,7 @@ def test_formation_start_arms_again_a_vehicle_that_disarmed_while_waiting(
     offset = free_port_offset(scn.n_vehicles)
     fleet = f"rearm{offset}"
     lines: list[str] = []
-    gs = GroundStation(scn, "proposed", PortPlan(offset), fleet, None, log=lines.append)
+    gs = GroundStation.open(scn, "proposed", PortPlan(offset), fleet, None, log=lines.append)
     common = ["--port-offset", str(offset), "--fleet", fleet, "--clock", "realtime"]
     try:
         with ExitStack() as stack:

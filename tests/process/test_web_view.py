@@ -450,7 +450,7 @@ def test_switch_formation_moves_the_next_phase_to_now_and_republishes() -> None:
     from world.scenario import load_scenario
 
     scn = load_scenario("paper-dynamic")  # phases at 0 s and 50 s
-    gs = GroundStation(scn, "proposed", PortPlan(free_port_offset(scn.n_vehicles)), "switch", None)
+    gs = GroundStation.open(scn, "proposed", PortPlan(free_port_offset(scn.n_vehicles)), "switch", None)
     try:
         assert next_phase(gs, 10.0) == 1
         text = switch_formation(gs, 10.0)
