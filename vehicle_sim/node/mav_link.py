@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import socket
 import time
+from collections.abc import Callable
 from typing import Any
 
 from protocol.impair import DelayLine, Impairment
@@ -30,10 +31,25 @@ MAX_PEERS = 4
 """Learned reply addresses kept per link (a flood from many ports cannot grow it)."""
 
 
+def udp_socket(local: tuple[str, int]) -> socket.socket:
+    """A link's UDP socket, bound to `local`, non-blocking. Without SO_REUSEADDR:
+    a second process on the same port (a vehicle started twice) is refused, not
+    given half the traffic."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+    try:
+        sock.bind(local)
+    except OSError:
+        sock.close()
+        raise
+    sock.setblocking(False)
+    return sock
+
+
 class UdpMavLink:
     def __init__(
         self,
-        local: tuple[str, int],
+        sock: Any,
         remote: tuple[str, int],
         sysid: int,
         compid: int,
@@ -41,20 +57,20 @@ class UdpMavLink:
         link_id: int = 0,
         impairment: Impairment | None = None,
         accept_unsigned: bool = False,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        """With `signing_key`, everything sent is signed (MAVLink 2 link id
+        """`sock`: the bound socket (`udp_socket`, or a test's stand-in with
+        recvfrom / sendto / fileno / close); `UdpMavLink.open` binds one.
+        With `signing_key`, everything sent is signed (MAVLink 2 link id
         `link_id`) and only messages signed with that key are taken in
         (`accept_unsigned`: unsigned ones too, protocol.signing).
-        `impairment` drops and delays incoming datagrams (protocol.impair).
-        The port is bound without SO_REUSEADDR: a second process on the same
-        port (a vehicle started twice) is refused, not given half the traffic."""
+        `impairment` drops and delays incoming datagrams (protocol.impair) on
+        `clock`."""
         self._line: DelayLine[tuple[bytes, tuple[str, int]]] | None = (
             DelayLine(impairment) if impairment is not None and impairment.active else None
         )
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
-        self.sock.bind(local)
-        self.sock.setblocking(False)
+        self.sock = sock
+        self.clock = clock
         self.remote = remote
         # the configured remote plus the few addresses that talked to us last
         self.peers: list[tuple[str, int]] = [remote]
@@ -63,6 +79,11 @@ class UdpMavLink:
         )
         self.bad_datagrams = 0
         self.sent = 0
+
+    @classmethod
+    def open(cls, local: tuple[str, int], remote: tuple[str, int], *args: Any, **kwargs: Any) -> UdpMavLink:
+        """A link on a UDP socket bound to `local` (OSError if it cannot be)."""
+        return cls(udp_socket(local), remote, *args, **kwargs)
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -131,7 +152,7 @@ class UdpMavLink:
                 break
         if self._line is None:
             return got
-        now = time.monotonic()
+        now = self.clock()
         for item in got:
             self._line.push(now, item)
         return self._line.due(now)

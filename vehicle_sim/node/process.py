@@ -133,7 +133,7 @@ class VehicleProcess(ClockLoops):
         ]
         """zenoh, API link, ground-station link (None where clean or absent)."""
         self.links = [
-            UdpMavLink(
+            UdpMavLink.open(
                 local,
                 remote,
                 self.vid,
