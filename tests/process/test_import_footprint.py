@@ -23,12 +23,19 @@ def _loaded(imports: str, watch: tuple[str, ...]) -> list[str]:
     return [m for m in out.stdout.strip().split(",") if m]
 
 
-def test_the_flight_core_and_the_in_process_runner_load_no_io() -> None:
+def test_the_flight_core_and_the_formation_law_load_no_io_and_no_mavlink() -> None:
     loaded = _loaded(
-        "vehicle_sim.core.control, vehicle_sim.onboard, swarm_sitl.swarm",
+        "vehicle_sim.core.control, vehicle_sim.core.vehicle, vehicle_sim.formation.law",
         ("zenoh", "viser", "pymavlink", "asyncio"),
     )  # not `socket`: the standard library's email package (through scipy) imports it
-    assert loaded == [], f"importing the core loaded {loaded}"
+    assert loaded == [], f"importing the flight core loaded {loaded}"
+
+
+def test_the_in_process_runner_loads_no_io() -> None:
+    """The autopilot flies MAVLink missions, so the runner loads pymavlink's
+    dialect (message definitions and numbers: pure), never a session or a view."""
+    loaded = _loaded("vehicle_sim.onboard, swarm_sitl.swarm", ("zenoh", "viser", "asyncio"))
+    assert loaded == [], f"importing the in-process runner loaded {loaded}"
 
 
 def test_protocol_imports_no_zenoh_no_sockets() -> None:
