@@ -51,8 +51,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from results.trajectory import SAFETY_DISTANCE_M, Trajectory
+from results.trajectory import Trajectory
 from world.obstacles import MeshDistance
+from world.scenario import SAFETY_DISTANCE_M
 
 ASSEMBLED_TOLERANCE_M = 0.1
 COMPLETION_WINDOW_S = 5.0

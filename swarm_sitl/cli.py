@@ -252,7 +252,7 @@ def _cmd_gcs(args: argparse.Namespace) -> int:
     gs = bound_checked(
         station_ports(plan),
         "gcs",
-        lambda: GroundStation(
+        lambda: GroundStation.open(
             scn, args.method, plan, fleet, out, signing_key=key, safety=args.safety
         ),
     )

@@ -36,6 +36,9 @@ from world.route import RouteError, RouteTrajectory, UnloadedRoute
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 MESH_DIR = Path(__file__).parent / "meshes"
+SAFETY_DISTANCE_M = 0.7
+"""The separation every pair of vehicles must keep (the paper's requirement,
+paper-notes): the plots' and the browser view's line, and a metric."""
 MESH_SUFFIXES = (".stl", ".obj", ".ply", ".glb", ".gltf", ".off")
 
 Triple = tuple[float, float, float]
@@ -151,7 +154,7 @@ class ScenarioSpec(_Struct):
     """Tracking error counts from first assembly, or from here if that is later."""
     paper_results: dict[str, dict[str, float]] = {}
     """The paper's Table 2/3 figures for this scenario, keyed by method."""
-    safety: dict[str, Any] = {}  # the safety filter's tuning; on/off: --safety
+    safety: dict[str, float] = {}  # the filter's tuning (numbers: on/off is --safety)
     home: Triple | None = None
     """The fleet's geodetic origin (lat deg, lon deg, alt m); default the plan's
     plannedHomePosition, else protocol.frames.Home()."""
@@ -301,8 +304,6 @@ def _build(spec: ScenarioSpec, path: Path, with_obstacles: bool = True) -> Scena
     names = [o.name for o in obstacles]
     if len(set(names)) != len(names):
         raise ScenarioError(path, "obstacles", "obstacle names must be unique")
-    if "enabled" in spec.safety:  # one switch: the command line's
-        raise ScenarioError(path, "safety.enabled", "switch the filter with --safety on|off")
     return Scenario(
         spec.name,
         spec.description,

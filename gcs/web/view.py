@@ -49,7 +49,7 @@ from protocol import frames
 from protocol.faults import InputFaults
 from protocol.mavlink import decode_px4_custom_mode, mavlink2, mode_name
 from protocol.named_values import FORM_AVD_NAME, FormAvd
-from world.scenario import Scenario
+from world.scenario import SAFETY_DISTANCE_M, Scenario
 
 if TYPE_CHECKING:
     from gcs.station import GroundStation
@@ -60,7 +60,6 @@ PANEL_PERIOD_S = 0.25
 PLOT_PERIOD_S = 0.5
 IDLE_PERIOD_S = 1.0  # scene refresh with no browser connected
 HISTORY_PERIOD_S = 0.25  # of mission time
-SAFETY_DISTANCE_M = 0.7
 TRAPPED_HOLD_S = 0.5
 """A trapped flag counts this long after its sample [s of mission time]."""
 

@@ -31,13 +31,14 @@ def test_safety_table_tunes_the_filter_and_refuses_the_switch(tmp_path: Path) ->
     cfg = onboard_config(scn, "proposed", safety=False)
     assert not cfg.safety.enabled and cfg.safety.brake_mps2 == 2.0
     for bad, field in (
-        ("[safety]\nenabled = false\n", "safety.enabled"),
+        ("[safety]\nenabled = false\n", "safety"),  # the table holds numbers: --safety switches
+        ("[safety]\nenabled = 1.0\n", "safety.enabled"),
         ("[safety]\nbrake = 2.0\n", "safety.brake"),
         ("[safety]\nbrake_mps2 = -1.0\n", "safety.brake_mps2"),
     ):
         with pytest.raises(ScenarioError) as info:
             load_scenario(str(_with(bad, tmp_path)))
-        assert info.value.field == field
+        assert info.value.field.startswith(field), info.value
 
 
 def test_safety_off_flies_the_paper_law_exactly() -> None:
