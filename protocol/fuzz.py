@@ -217,6 +217,11 @@ def _order_fields(rng: random.Random, cls: type[Any], values: dict[str, Any]) ->
         # integer-coded orders (a mode number, an item index) cannot be made
         # invalid by their floats: they go to other systems, which ignore them
         values["target_system"] = rng.choice((2, 77, 200))
+    if cls.msgname == "MANUAL_CONTROL":
+        # sticks are integers: one axis out of -1000..1000 (INT16_MAX, "axis unused",
+        # would be valid) makes the message one a vehicle must refuse
+        axis = rng.choice(("x", "y", "z", "r"))
+        values[axis] = rng.choice((-(2**15), -1001, 1001, 2**15 - 2, rng.randint(1001, 32766)))
 
 
 _ELSEWHERE: Final = frozenset({"SET_MODE", "MISSION_SET_CURRENT", "SET_HOME_POSITION"})

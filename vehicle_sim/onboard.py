@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple
 
+from vehicle_sim.autopilot import guards
 from vehicle_sim.autopilot import modes as autopilot
 from vehicle_sim.autopilot.modes import AutopilotParams, AutopilotState, Mode
 from vehicle_sim.core.control import Reference
@@ -152,7 +153,9 @@ def vehicle_tick(
 
     In formation mode the formation law drives the reference agent; in every
     other mode the autopilot's carrot drives the tracker and the agent is kept
-    on the vehicle, so formation flight starts from where the vehicle is.
+    on the vehicle, so formation flight starts from where the vehicle is. The
+    geofence and the manual-control loss are checked in every mode
+    (vehicle_sim.autopilot.guards) after the mode logic.
 
     `t_s` is the vehicle's own clock (mode timers); `world_t_s` the mission time
     at which obstacles and disturbances are evaluated. They are the same in the
@@ -162,6 +165,7 @@ def vehicle_tick(
     world = t_s if world_t_s is None else world_t_s
     body = st.vehicle.body
     ap = autopilot.update(ap, body, t_s, cfg.vehicle.rates.control_dt_s, ap_params)
+    ap = guards.step(ap, body, t_s, ap_params)  # geofence and manual-control loss, every mode
     if ap.mode == Mode.FORMATION and inputs is not None:
         nxt, info = onboard_tick(
             st,

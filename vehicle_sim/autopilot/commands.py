@@ -23,7 +23,7 @@ COMMAND_INT x, y are degE7 in the global frames and z is a float):
 | DO_CHANGE_SPEED (178) | p1 0/1 horizontal speed, p2 m/s (-1 keep, -2 MPC_XY_CRUISE again) |
 | DO_SET_STANDARD_MODE (262) | p1 MAV_STANDARD_MODE (FAILED for one we do not fly, devguide) |
 | REQUEST_PROTOCOL_VERSION (519) | PROTOCOL_VERSION once |
-| DO_REPOSITION (192) | Hold at x/y/z (lat, lon, alt; NaN or INT32_MAX: keep), p4 yaw deg (NaN: keep) |
+| DO_REPOSITION (192) | Hold at x/y/z (lat, lon, alt; NaN or INT32_MAX: keep), p4 yaw deg (NaN: keep); DENIED outside the geofence (GF_ACTION 2, 3, 5) |
 | SET_MESSAGE_INTERVAL (511) | p1 message id, p2 interval us (-1 off, 0 default, at most 60 s); HEARTBEAT stays at 1 Hz (DENIED) |
 | REQUEST_MESSAGE (512) | p1 message id: sent once (AVAILABLE_MODES: p2 0 all, or an index) |
 | REQUEST_AUTOPILOT_CAPABILITIES (520) | AUTOPILOT_VERSION once |
@@ -70,6 +70,7 @@ from protocol.mavlink import (
     mavlink2,
     px4_mode_from_do_set_mode,
 )
+from vehicle_sim.autopilot import geofence
 from vehicle_sim.autopilot import mission as mission_mod
 from vehicle_sim.autopilot import modes as ap_mod
 from vehicle_sim.autopilot.events import MODE_NAMES, Event, rejection
@@ -273,6 +274,11 @@ def _reposition(c: CommandIn, v: VehicleView) -> Outcome:
     target = frames.geodetic_to_enu(v.origin, lat, lon, alt)
     if target[2] < v.ap.home_enu_m[2] + ap_mod.TAKEOFF_MIN_M:
         return _same(v, m.MAV_RESULT_DENIED, rejection("Reposition", "below 0.3 m above home"))
+    p = v.ap_params
+    if p.fence_action > 1 and geofence.breach(
+        v.ap.fence, target, v.ap.home_enu_m, p.fence_max_hor_m, p.fence_max_ver_m
+    ):  # PX4 ignores such a reposition ("Reposition is outside geofence"); we say so
+        return _same(v, m.MAV_RESULT_DENIED, rejection("Reposition", "outside the geofence"))
     yaw_deg = c.params[3]
     yaw = frames.heading_ned_to_yaw_enu(math.radians(yaw_deg)) if math.isfinite(yaw_deg) else None
     ap, r = ap_mod.reposition(v.ap, v.body, target, yaw)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import enum
 from typing import NamedTuple
 
+from vehicle_sim.autopilot.geofence import reason_text
 from vehicle_sim.autopilot.modes import AutopilotState, Mode
 
 STATUSTEXT_MAX = 50
@@ -56,7 +57,32 @@ MODE_NAMES: dict[Mode, str] = {
 
 def changed(a: AutopilotState, b: AutopilotState, landed_a: bool, landed_b: bool) -> bool:
     """Cheap test, run every tick: could `transition` find anything?"""
-    return a.armed != b.armed or a.mode != b.mode or landed_a != landed_b
+    return (
+        a.armed != b.armed
+        or a.mode != b.mode
+        or landed_a != landed_b
+        or a.fence_watch.count != b.fence_watch.count
+        or a.manual_losses != b.manual_losses
+    )
+
+
+FENCE_ACTION_NAMES = {1: "", 2: "Hold", 3: "Return", 5: "Land"}
+"""What a geofence breach did (GF_ACTION taken; 1: warned only)."""
+
+
+def failsafes(before: AutopilotState, after: AutopilotState) -> list[Event]:
+    """A geofence breach (once per breach; nothing for GF_ACTION 0) and a loss of
+    manual control, with the mode each switched to."""
+    out: list[Event] = []
+    w = after.fence_watch
+    if w.count != before.fence_watch.count and w.action in FENCE_ACTION_NAMES:
+        text = f"Geofence breached ({reason_text(w.breached)})"
+        name = FENCE_ACTION_NAMES[w.action]
+        severity = Severity.CRITICAL if name else Severity.WARNING
+        out.append(Event(severity, f"{text}: {name}" if name else text))
+    if after.manual_losses != before.manual_losses:
+        out.append(Event(Severity.CRITICAL, f"Manual control lost: {MODE_NAMES[after.mode]}"))
+    return out
 
 
 def transition(
@@ -72,7 +98,8 @@ def transition(
     from the autopilot's own logic in a tick (failsafes, auto-disarm, a mode
     finishing).
     """
-    out: list[Event] = []
+    fs = failsafes(before, after)  # they name the mode they switched to
+    out: list[Event] = list(fs)
     if landed_before and not landed_after:
         out.append(Event(Severity.INFO, "Takeoff detected"))
     if not landed_before and landed_after:
@@ -89,7 +116,7 @@ def transition(
         else:
             out.append(Event(Severity.NOTICE, "Disarmed: no takeoff (COM_DISARM_PRFLT)"))
         return out  # a disarm also resets the mode: not a mode change to report
-    if before.mode != after.mode:
+    if before.mode != after.mode and not fs:
         out.append(_mode_event(before, after, by_command))
     return out
 

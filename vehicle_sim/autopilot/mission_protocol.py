@@ -31,6 +31,9 @@ answered with the same final ACK again (the partner lost it; PX4 does this). So 
 ends with one ACK decision, repeated only on such a repeat. MISSION_ITEM (float) is taken
 like MISSION_ITEM_INT.
 
+A complete fence plan the shell's `fence_refusal` refuses (home outside it, or the
+flying vehicle outside it: PX4's rules) ends with MAV_MISSION_ERROR and a STATUSTEXT.
+
 Clear: CLEAR_ALL(T, or ALL) -> ACK ACCEPTED. MISSION_WRITE_PARTIAL_LIST: not supported
 (PX4 has no handler either); ignored. `changed` collects the types whose plan changed,
 for the shell to fly the new plan (taken by `take_changes`); `notices` the STATUSTEXT
@@ -39,6 +42,7 @@ texts to send.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -46,6 +50,7 @@ from protocol import mavlink_ext as ext
 from protocol.mavlink import mavlink2
 from vehicle_sim.autopilot.mission_items import (
     CAPACITY,
+    FENCE,
     MISSION,
     TYPE_NAMES,
     TYPES,
@@ -121,6 +126,10 @@ class MissionServer:
         self.notices: list[str] = []
         self.ignored = 0
         """Messages that fit no state (stray items, acks, partial lists...)."""
+        self.fence_refusal: Callable[[tuple[Item, ...]], str | None] = lambda items: None
+        """Why a complete, well-formed fence plan is refused (None: accepted), set by the
+        shell: PX4 refuses a fence that leaves home outside, or that the flying vehicle
+        would breach at once (MAV_MISSION_ERROR)."""
 
     # --- the stored plans ------------------------------------------------------
     def _commit(self, mission_type: int, items: tuple[Item, ...]) -> None:
@@ -264,12 +273,18 @@ class MissionServer:
                 up.requested_s, up.retries = t_s, 0
                 return [self._request(up)]
             code, _ = check_plan(up.items)
+            why = None
+            if code == 0 and up.mission_type == FENCE:
+                why = self.fence_refusal(tuple(up.items))
+            if why is not None:
+                code = int(m.MAV_MISSION_ERROR)
+                self.notices.append(f"Fence refused: {why}")
         self.upload = None
         opaque = 0
         if code == 0:
             self._commit(up.mission_type, tuple(up.items))
             opaque = self.ids[up.mission_type]
-        else:
+        elif code != m.MAV_MISSION_ERROR:
             self.notices.append(f"{TYPE_NAMES[up.mission_type]} item {item.seq} refused")
         self._ended = _Ended(partner, up.mission_type, item.seq, code, opaque)
         return [self._ack(partner, up.mission_type, code, opaque)]

@@ -45,12 +45,15 @@ force, OFFBOARD without a fresh setpoint, as PX4 denies it).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from enum import StrEnum
 from typing import NamedTuple
 
+from vehicle_sim.autopilot import manual
 from vehicle_sim.autopilot import mission as mission_mod
+from vehicle_sim.autopilot.geofence import Fence, FenceWatch
+from vehicle_sim.autopilot.manual import Sticks
 from vehicle_sim.autopilot.mission import MissionRun, Waypoint
+from vehicle_sim.autopilot.params import AutopilotParams
 from vehicle_sim.core.control import Reference
 from vehicle_sim.core.dynamics import RigidBodyState
 from vehicle_sim.core.rotation import Vec3, euler_zyx_from_quat
@@ -80,41 +83,6 @@ class Result(StrEnum):
     UNSUPPORTED = "unsupported"
 
 
-@dataclass(frozen=True)
-class AutopilotParams:
-    takeoff_alt_m: float = 2.5
-    """MIS_TAKEOFF_ALT: takeoff height above home (PX4 sends NaN altitudes)."""
-    climb_speed_mps: float = 1.0
-    land_speed_mps: float = 0.6
-    cruise_speed_mps: float = 2.0
-    rtl_alt_m: float = 5.0
-    offboard_timeout_s: float = 0.5
-    """Without a fresh setpoint for this long, OFFBOARD falls back to HOLD."""
-    disarm_after_land_s: float = 1.0
-    """COM_DISARM_LAND: disarm this long after touching down in LAND."""
-    disarm_preflight_s: float = 10.0
-    """COM_DISARM_PRFLT: disarm if armed on the ground this long without taking off."""
-    takeoff_done_tolerance_m: float = 0.1
-    leader_loss_timeout_s: float = 2.0
-    """COM_LDR_LOSS_T: formation flight without a fresh leader state this long
-    (the ground station is gone) falls back to Hold (vehicle_sim.autopilot.failsafe)."""
-    leader_land_timeout_s: float = 10.0
-    """COM_LDR_LAND_T: still no leader this long after that Hold: Land."""
-    neighbour_timeout_s: float = 1.0
-    """FORM_NBR_TO: a neighbour whose state is older than this (mission time)
-    leaves the consensus term; with no neighbour and no leader link left, the
-    vehicle follows the leader state itself (vehicle_sim.autopilot.failsafe)."""
-    acceptance_radius_m: float = 2.0
-    """NAV_ACC_RAD: a mission waypoint without its own radius is reached this near."""
-    alt_acceptance_m: float = 0.8
-    """NAV_MC_ALT_RAD: and this near in altitude."""
-    speed_max_mps: float = 12.0
-    """MPC_XY_VEL_MAX: the highest speed DO_CHANGE_SPEED may ask."""
-    mission_end_action: int = 0
-    """MIS_END_ACT (ours; PX4 always holds): at the end of a mission 0 Hold there
-    (in Mission mode), 1 Return, 2 Land."""
-
-
 class OffboardSetpoint(NamedTuple):
     """A SET_POSITION_TARGET_LOCAL_NED in ENU: any field may be None (ignored)."""
 
@@ -142,6 +110,15 @@ class AutopilotState(NamedTuple):
     """Rally points: Return goes to the nearest of these and home."""
     speed_mps: float | None = None
     """DO_CHANGE_SPEED's cruise speed (None: MPC_XY_CRUISE)."""
+    fence: Fence = Fence()
+    """The uploaded fence plan, in ENU (vehicle_sim.autopilot.geofence)."""
+    fence_watch: FenceWatch = FenceWatch()
+    sticks: Sticks | None = None
+    """The last MANUAL_CONTROL (flown in Position mode, vehicle_sim.autopilot.manual)."""
+    stick_vel_enu_mps: Vec3 = (0.0, 0.0, 0.0)
+    """The velocity the sticks command now (the tracker's feed-forward in Position)."""
+    manual_losses: int = 0
+    """Losses of manual control acted on (vehicle_sim.autopilot.guards)."""
 
 
 def initial_autopilot(body: RigidBodyState) -> AutopilotState:
@@ -154,6 +131,12 @@ def _at(st: AutopilotState, body: RigidBodyState) -> AutopilotState:
     """Hold where the vehicle is now."""
     p = body.pos_enu_m
     return st._replace(ref_enu_m=p, target_enu_m=p)
+
+
+def hold_here(st: AutopilotState, body: RigidBodyState) -> AutopilotState:
+    """Hold mode at the vehicle's position now (a failsafe's Hold: any reposition under
+    way is dropped, as PX4 loiters where a geofence breach found it)."""
+    return _at(st._replace(mode=Mode.HOLD), body)
 
 
 DISARMED_MODES = frozenset({Mode.HOLD, Mode.POSITION, Mode.OFFBOARD, Mode.MISSION})
@@ -228,6 +211,8 @@ def set_mode(
     if mode == st.mode:
         return st, Result.ACCEPTED
     if mode in (Mode.HOLD, Mode.POSITION):
+        if mode == Mode.POSITION and not manual.fresh(st.sticks, t_s, p.manual_loss_timeout_s):
+            st = st._replace(sticks=None)  # an old stream is not a loss in this mode
         return _at(st._replace(mode=mode), body), Result.ACCEPTED
     if mode == Mode.LAND:
         if not st.armed:
@@ -262,9 +247,16 @@ def set_mode(
 
 
 def _return(st: AutopilotState, body: RigidBodyState, p: AutopilotParams) -> AutopilotState:
-    x, y, _ = body.pos_enu_m
-    climb = (x, y, max(body.pos_enu_m[2], st.home_enu_m[2] + p.rtl_alt_m))
-    return st._replace(mode=Mode.RTL, rtl_phase=0, target_enu_m=climb, ref_enu_m=body.pos_enu_m)
+    """Return: climb to RTL_RETURN_ALT above home (no higher than 0.5 m under a
+    GF_MAX_VER_DIST ceiling, ours), fly to the return point, land there."""
+    x, y, z = body.pos_enu_m
+    alt = max(z, st.home_enu_m[2] + p.rtl_alt_m)
+    ceiling = p.fence_max_ver_m
+    if ceiling > 0.0:
+        alt = min(alt, st.home_enu_m[2] + ceiling - min(0.5, 0.5 * ceiling))
+    return st._replace(
+        mode=Mode.RTL, rtl_phase=0, target_enu_m=(x, y, alt), ref_enu_m=body.pos_enu_m
+    )
 
 
 def return_point(st: AutopilotState, pos_enu_m: Vec3) -> Vec3:
@@ -337,7 +329,9 @@ def update(
     mode = st.mode
     if mode == Mode.OFFBOARD and _setpoint_lost(st, t_s, p):
         return _at(st._replace(mode=Mode.HOLD), body)  # setpoint stream lost
-    if mode in (Mode.HOLD, Mode.POSITION):
+    if mode == Mode.POSITION:
+        st = _fly_sticks(st, body, t_s, dt_s, p)
+    elif mode == Mode.HOLD:
         if st.ref_enu_m != st.target_enu_m:  # a reposition under way
             ref = _toward(st.ref_enu_m, st.target_enu_m, _cruise(st, p) * dt_s)
             st = st._replace(ref_enu_m=ref)
@@ -417,11 +411,35 @@ def _fly_mission(
     return st._replace(ref_enu_m=_toward(st.ref_enu_m, target.pos_enu_m, speed_now * dt_s))
 
 
+def _fly_sticks(
+    st: AutopilotState, body: RigidBodyState, t_s: float, dt_s: float, p: AutopilotParams
+) -> AutopilotState:
+    """Position mode: fresh sticks move the carrot (vehicle_sim.autopilot.manual)."""
+    if not manual.fresh(st.sticks, t_s, p.manual_loss_timeout_s) or st.sticks is None:
+        if st.stick_vel_enu_mps == (0.0, 0.0, 0.0):
+            return st
+        return st._replace(stick_vel_enu_mps=(0.0, 0.0, 0.0))
+    lim = manual.StickLimits(
+        p.manual_speed_mps,
+        p.manual_climb_mps,
+        p.manual_descent_mps,
+        math.radians(p.manual_yaw_rate_dps),
+        p.stick_deadzone,
+    )
+    ref, yaw, vel = manual.fly(
+        st.ref_enu_m, st.yaw_rad, st.sticks, body.pos_enu_m, st.home_enu_m[2], dt_s, lim
+    )
+    return st._replace(ref_enu_m=ref, target_enu_m=ref, yaw_rad=yaw, stick_vel_enu_mps=vel)
+
+
 def motors_idle(st: AutopilotState, body: RigidBodyState) -> bool:
-    """Disarmed, or armed on the ground with nothing to climb to: rotors at idle."""
+    """Disarmed, or armed on the ground with nothing to climb to: rotors at idle
+    (in Position mode the thrust stick may ask for a climb)."""
     if not st.armed:
         return True
-    return body.landed and st.mode in (Mode.HOLD, Mode.POSITION, Mode.LAND)
+    if st.mode == Mode.POSITION:
+        return body.landed and st.ref_enu_m[2] <= body.pos_enu_m[2] + 0.05
+    return body.landed and st.mode in (Mode.HOLD, Mode.LAND)
 
 
 def reference(st: AutopilotState, body: RigidBodyState, p: AutopilotParams) -> Reference:
@@ -430,4 +448,6 @@ def reference(st: AutopilotState, body: RigidBodyState, p: AutopilotParams) -> R
     if st.mode == Mode.OFFBOARD and st.setpoint is not None:
         # velocity alone: the carrot integrates it; with a position: feed-forward
         vel = st.setpoint.vel_enu_mps or (0.0, 0.0, 0.0)
+    elif st.mode == Mode.POSITION:
+        vel = st.stick_vel_enu_mps  # the carrot moves with the sticks: feed-forward
     return Reference(st.ref_enu_m, vel, (0.0, 0.0, 0.0), st.yaw_rad)

@@ -33,6 +33,9 @@ class ParamSpec:
     doc: str
     integer: bool = False
     """Only whole numbers (an enum or a count)."""
+    values: tuple[float, ...] = ()
+    """The only values accepted, when not every whole number in lo..hi is (an enum
+    with a gap)."""
 
 
 SPECS: tuple[ParamSpec, ...] = (
@@ -152,6 +155,99 @@ SPECS: tuple[ParamSpec, ...] = (
         0.0,
         2.0,
         "mission end: 0 hold, 1 return, 2 land",
+        integer=True,
+    ),
+    ParamSpec(
+        "GF_ACTION",
+        "autopilot",
+        "fence_action",
+        "enum",
+        0.0,
+        5.0,
+        "geofence breach: 0 none, 1 warn, 2 hold, 3 return, 5 land",
+        integer=True,
+        values=(0.0, 1.0, 2.0, 3.0, 5.0),
+    ),
+    ParamSpec(
+        "GF_MAX_HOR_DIST",
+        "autopilot",
+        "fence_max_hor_m",
+        "m",
+        0.0,
+        10000.0,
+        "geofence: farthest from home (0: off)",
+    ),
+    ParamSpec(
+        "GF_MAX_VER_DIST",
+        "autopilot",
+        "fence_max_ver_m",
+        "m",
+        0.0,
+        10000.0,
+        "geofence: highest above home (0: off)",
+    ),
+    ParamSpec(
+        "MPC_VEL_MANUAL",
+        "autopilot",
+        "manual_speed_mps",
+        "m/s",
+        0.5,
+        20.0,
+        "Position mode speed at full stick",
+    ),
+    ParamSpec(
+        "MPC_Z_VEL_MAX_UP",
+        "autopilot",
+        "manual_climb_mps",
+        "m/s",
+        0.2,
+        8.0,
+        "Position mode climb rate at full stick",
+    ),
+    ParamSpec(
+        "MPC_Z_VEL_MAX_DN",
+        "autopilot",
+        "manual_descent_mps",
+        "m/s",
+        0.2,
+        4.0,
+        "Position mode descent rate at full stick",
+    ),
+    ParamSpec(
+        "MPC_MAN_Y_MAX",
+        "autopilot",
+        "manual_yaw_rate_dps",
+        "deg/s",
+        5.0,
+        114.0,
+        "Position mode yaw rate at full stick",
+    ),
+    ParamSpec(
+        "MPC_HOLD_DZ",
+        "autopilot",
+        "stick_deadzone",
+        "norm",
+        0.0,
+        0.5,
+        "stick deadzone about the centre",
+    ),
+    ParamSpec(
+        "COM_RC_LOSS_T",
+        "autopilot",
+        "manual_loss_timeout_s",
+        "s",
+        0.1,
+        35.0,
+        "manual control loss timeout",
+    ),
+    ParamSpec(
+        "NAV_RCL_ACT",
+        "autopilot",
+        "manual_loss_action",
+        "enum",
+        0.0,
+        3.0,
+        "manual control loss: 0 none, 1 hold, 2 return, 3 land",
         integer=True,
     ),
     ParamSpec(
@@ -312,6 +408,9 @@ def set_value(t: Tunables, name: str, value: float) -> Tunables:
         raise ParamError(f"{name} = {value} is outside {spec.lo}..{spec.hi} {spec.unit}")
     if spec.integer and value != int(value):
         raise ParamError(f"{name} = {value} is not a whole number")
+    if spec.values and value not in spec.values:
+        allowed = ", ".join(f"{v:g}" for v in spec.values)
+        raise ParamError(f"{name} = {value:g} is not one of {allowed}")
     group = _group(t, spec.group)
     head, _, tail = spec.field.partition(".")
     try:

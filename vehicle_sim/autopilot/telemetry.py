@@ -159,15 +159,21 @@ def sys_status(
 ) -> Any:
     """Sensors present, enabled and healthy; the pre-arm check passes when an
     arm request would be accepted (on the ground, or armed already); battery
-    unhealthy at the critical level."""
+    unhealthy at the critical level; GEOFENCE present and enabled with a fence
+    plan or a distance limit, unhealthy while breached."""
+    present = _SENSORS
     health = _SENSORS
     if not (ap.armed or body.landed):
         health &= ~m.MAV_SYS_STATUS_PREARM_CHECK
     if battery.charge_level(bat, bp) in ("critical", "empty"):
         health &= ~m.MAV_SYS_STATUS_SENSOR_BATTERY
+    if ap.fence_watch.enabled:
+        present |= m.MAV_SYS_STATUS_GEOFENCE
+        if not ap.fence_watch.breached:
+            health |= m.MAV_SYS_STATUS_GEOFENCE
     return m.MAVLink_sys_status_message(
-        _SENSORS,
-        _SENSORS,
+        present,
+        present,
         health,
         200,
         min(0xFFFE, round(bat.voltage_v * 1000.0)),

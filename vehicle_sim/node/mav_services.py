@@ -15,10 +15,10 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from protocol.mavlink import mavlink2
-from vehicle_sim.autopilot import mission, mission_protocol, services
+from vehicle_sim.autopilot import geofence, mission, mission_protocol, services
 from vehicle_sim.autopilot import modes as ap_mod
 from vehicle_sim.autopilot.events import Event, Severity, rejection
-from vehicle_sim.autopilot.mission_items import FENCE, MISSION, RALLY
+from vehicle_sim.autopilot.mission_items import FENCE, MISSION, RALLY, Item
 from vehicle_sim.autopilot.modes import Mode
 
 if TYPE_CHECKING:
@@ -35,6 +35,7 @@ class MavServices:
     def __init__(self, proc: VehicleProcess) -> None:
         self.proc = proc
         self.missions = mission_protocol.MissionServer()
+        self.missions.fence_refusal = self._fence_refusal
         self.intended = Mode.HOLD
         """The mode last commanded (CURRENT_MODE.intended_custom_mode)."""
         self.modes_index = [0, 0]
@@ -60,6 +61,19 @@ class MavServices:
                 link.send(reply)
         elif kind == "MISSION_SET_CURRENT":
             self._set_current(int(msg.seq))
+
+    def _fence_refusal(self, items: tuple[Item, ...]) -> str | None:
+        """PX4's rules for a new fence: home inside it, and a flying vehicle too."""
+        p = self.proc
+        fence = geofence.fence_from_items(items, p.home)
+        home = p.ap.home_enu_m
+        if not geofence.inside_fence(fence, home[0], home[1]):
+            return "home outside"
+        body = p.state.vehicle.body
+        x, y, _ = body.pos_enu_m
+        if p.ap.armed and not body.landed and not geofence.inside_fence(fence, x, y):
+            return "vehicle outside"
+        return None
 
     def _set_current(self, seq: int) -> None:
         p = self.proc
@@ -88,7 +102,8 @@ class MavServices:
             rally = mission.flight_plan(self.missions.plans[RALLY], p.home, p.ap.home_enu_m)
             p.ap = p.ap._replace(rally_enu_m=tuple(w.pos_enu_m for w in rally if w.pos_enu_m))
         if FENCE in changes:
-            p.fence_items = self.missions.plans[FENCE]
+            fence = geofence.fence_from_items(self.missions.plans[FENCE], p.home)
+            p.ap = p.ap._replace(fence=fence)
         for text in self.missions.notices:
             p.announce(Event(Severity.WARNING, text[:50]))
         self.missions.notices.clear()

@@ -49,7 +49,7 @@ from protocol.mavlink import (
 from protocol.ports import PortPlan
 from protocol.session import client_config, open_session, use_single_worker_runtime
 from vehicle_sim.autopilot import commands as mav_commands
-from vehicle_sim.autopilot import events, failsafe, parameters, telemetry
+from vehicle_sim.autopilot import events, failsafe, manual, parameters, telemetry
 from vehicle_sim.autopilot import modes as ap_mod
 from vehicle_sim.autopilot.modes import AutopilotParams
 from vehicle_sim.autopilot.param_server import ParamServer
@@ -166,7 +166,6 @@ class VehicleProcess(ClockLoops):
         self.dropped_setpoints = 0
         self._warned_frames: set[int] = set()
         self.param_server = ParamServer(self.params, self.ap_params)
-        self.fence_items: tuple[object, ...] = ()
         self.services = mav_services.MavServices(self)
         """The mission protocol and the small services (vehicle_sim.node.mav_services)."""
         self._due_tables: list[list[list[str]] | None] = [None, None]
@@ -297,6 +296,8 @@ class VehicleProcess(ClockLoops):
             self._command(link, index, msg, kind)
         elif kind == "SET_POSITION_TARGET_LOCAL_NED":
             self._setpoint(msg)
+        elif kind == "MANUAL_CONTROL":
+            self._manual(msg)
         elif kind in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
             self._param(link, msg, kind)
         elif kind in mav_services.KINDS:
@@ -388,6 +389,17 @@ class VehicleProcess(ClockLoops):
         )
         if refused is not None:
             self.faults.refuse(kind, refused, f"{msg.get_srcSystem()}/{msg.get_srcComponent()}")
+
+    def _manual(self, msg: Any) -> None:
+        """MANUAL_CONTROL: the sticks Position mode flies (vehicle_sim.autopilot.manual)."""
+        sticks, why = manual.decode(msg, self.vid, self.t_s)
+        if sticks is not None:
+            self.ap = self.ap._replace(sticks=sticks)
+        elif why is None:
+            self.ignored_other_target += 1
+        else:
+            sender = f"{msg.get_srcSystem()}/{msg.get_srcComponent()}"
+            self.faults.refuse("MANUAL_CONTROL", why, sender)
 
     def _setpoint(self, msg: Any) -> None:
         sp, why = mav_commands.decode_setpoint(msg, self.t_s)
