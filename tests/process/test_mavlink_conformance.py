@@ -332,7 +332,7 @@ def test_extended_sys_state_and_home_position_on_the_ground(ground):
         pytest.param(
             m.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, (1,), m.MAV_RESULT_UNSUPPORTED, id="reboot"
         ),
-        pytest.param(m.MAV_CMD_REQUEST_MESSAGE, (300,), m.MAV_RESULT_UNSUPPORTED, id="req-300"),
+        pytest.param(m.MAV_CMD_REQUEST_MESSAGE, (331,), m.MAV_RESULT_UNSUPPORTED, id="req-odometry"),
         pytest.param(m.MAV_CMD_REQUEST_MESSAGE, (NAN,), m.MAV_RESULT_DENIED, id="req-nan"),
         pytest.param(m.MAV_CMD_SET_MESSAGE_INTERVAL, (30, NAN), m.MAV_RESULT_DENIED, id="iv-nan"),
         pytest.param(m.MAV_CMD_SET_MESSAGE_INTERVAL, (30, -5), m.MAV_RESULT_DENIED, id="iv-neg"),
@@ -580,6 +580,10 @@ def test_autopilot_version_capabilities_on_request(ground):
         | m.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
         | m.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
         | m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+        | m.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+        | m.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+        | m.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+        | m.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
     )
     ground.drain()
     assert ground.collect("AUTOPILOT_VERSION", 1.5) == []  # not a stream
@@ -588,7 +592,7 @@ def test_autopilot_version_capabilities_on_request(ground):
     assert ground.command(m.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1) == 0
     second = ground.wait("AUTOPILOT_VERSION", 5.0)
     for av in (first, second):
-        assert av.capabilities == claimed  # nothing more: no missions, FTP, C-cast, ...
+        assert av.capabilities == claimed  # nothing more: no FTP, C-cast, terrain, ...
         assert av.uid & 0xFF == 1  # vehicle 1
         major, minor, patch = telemetry.SOFTWARE_VERSION
         assert av.flight_sw_version == major << 24 | minor << 16 | patch << 8
@@ -899,7 +903,6 @@ def test_offboard_stream_loss_falls_back_to_hold_within_1_s(flyer):
     _airborne(flyer)
     lpn, _ = _samples(flyer)
     here = (lpn.x, lpn.y, lpn.z)
-    flyer.set_interval(m.MAVLINK_MSG_ID_HEARTBEAT, 20_000)  # the mode every other tick
     client = OffboardClient(flyer)
 
     def hold_here(t: float):
@@ -916,12 +919,13 @@ def test_offboard_stream_loss_falls_back_to_hold_within_1_s(flyer):
     # the vehicle's time just before the last setpoint left: it arrived later
     sent_ms = client.lpn_ms_at_last_send
     assert sent_ms is not None
-    flyer.wait("HEARTBEAT", 10.0, lambda h: h.custom_mode == HOLD)
+    # CURRENT_MODE goes out at the first telemetry after a mode change (HEARTBEAT
+    # stays at 1 Hz), with that tick's samples before it in the datagram
+    flyer.wait("CURRENT_MODE", 10.0, lambda c: c.custom_mode == HOLD)
     hold_ms = flyer.wait("LOCAL_POSITION_NED", 5.0).time_boot_ms  # at or after the switch
     assert 0.4 <= (hold_ms - sent_ms) / 1000.0 <= 1.0  # COM_OF_LOSS_T 0.5 s, plus ticks
     text = flyer.wait("STATUSTEXT", 5.0, lambda s: "setpoints lost" in s.text)
     assert text.severity == m.MAV_SEVERITY_WARNING and "Hold" in text.text
-    flyer.set_interval(m.MAVLINK_MSG_ID_HEARTBEAT, 0)
 
 
 def test_land_disarms_by_itself_with_statustext(flyer):

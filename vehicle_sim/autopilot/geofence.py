@@ -83,6 +83,13 @@ class FenceWatch(NamedTuple):
     """The GF_ACTION applied at the last breach (1 when only warned)."""
     count: int = 0
     """Breaches acted on since start (one per excursion)."""
+    latch_enu_m: Vec3 | None = None
+    """The target the breach's action set (Hold or Land at the breach point, Return's
+    climb there): while the vehicle flies to it in that mode the breach stays latched, so
+    a vehicle hovering or descending on the boundary does not breach again and again
+    (PX4's post-breach loiter latch); a mode change or a new target unlatches it."""
+    latch_mode: str = ""
+    """The mode of the latch (its value)."""
 
 
 def polygon(vertices_enu_m: Sequence[Vec2]) -> Polygon:

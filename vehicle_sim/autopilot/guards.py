@@ -8,7 +8,10 @@ and GF_MAX_VER_DIST are checked at every period, armed or not (SYS_STATUS shows 
 result). A breach acts once, when it begins while the vehicle is armed and in the air,
 in any mode (Formation and Offboard included), with GF_ACTION (PX4's numbers):
 0 nothing, 1 a warning, 2 Hold where the vehicle is (PX4 loiters at the position where it
-found the breach; the vehicle stops within its braking distance), 3 Return, 5 Land.
+found the breach; the vehicle stops within its braking distance and comes back to that
+point, on the boundary), 3 Return, 5 Land. While the vehicle flies to where the action
+sent it (the hold point, the landing point, Return's climb) the breach stays latched, as
+PX4 latches it while loitering after a breach: hovering on the boundary is one breach.
 As PX4's failsafe framework decides: a Return breach while already returning or landing,
 and a Land breach while landing, only warn (the mode would restart or is already the
 action); a Hold breach interrupts a Return or a Land. The action is the operator's to
@@ -76,6 +79,12 @@ def geofence_step(
     reasons = geofence.breach(
         ap.fence, body.pos_enu_m, ap.home_enu_m, p.fence_max_hor_m, p.fence_max_ver_m
     )
+    if w.latch_enu_m is not None:
+        if ap.mode == w.latch_mode and ap.target_enu_m == w.latch_enu_m and ap.armed:
+            if w.breached | reasons == w.breached:
+                return ap  # flying where the breach's action sent it: latched
+            return ap._replace(fence_watch=w._replace(breached=w.breached | reasons))
+        w = w._replace(latch_enu_m=None, latch_mode="")
     if not reasons:
         if w.enabled and not w.breached and not w.acted:
             return ap
@@ -88,7 +97,8 @@ def geofence_step(
         return ap._replace(fence_watch=w._replace(enabled=True, breached=reasons, acted=acted))
     action = p.fence_action if p.fence_action in FENCE_ACTIONS else HOLD
     ap, taken = _act(ap, body, action, t_s, p)
-    watch = FenceWatch(True, reasons, True, taken, w.count + 1)
+    latch = ap.target_enu_m if taken in (HOLD, RETURN, LAND) else None
+    watch = FenceWatch(True, reasons, True, taken, w.count + 1, latch, ap.mode.value)
     return ap._replace(fence_watch=watch)
 
 
