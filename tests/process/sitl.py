@@ -54,8 +54,11 @@ class Listener:
     ground station it answers the vehicle's heartbeats with its own (1 Hz), which
     is what starts a vehicle's API-link streams."""
 
-    def __init__(self, port: int, vehicle_sysid: int, heartbeat: bool = True) -> None:
-        """`heartbeat=False`: a silent listener (sends nothing unless asked)."""
+    def __init__(
+        self, port: int, vehicle_sysid: int, heartbeat: bool = True, keep: tuple[str, ...] = ()
+    ) -> None:
+        """`heartbeat=False`: a silent listener (sends nothing unless asked); `keep`:
+        message kinds of which every one is kept, in order (`kept[kind]`)."""
         self.vid = vehicle_sysid
         self.heartbeat = heartbeat
         self._last_beat_s = -1e9
@@ -67,6 +70,7 @@ class Listener:
         self.latest: dict[str, Any] = {}
         self.params: dict[str, Any] = {}
         self.modes: list[tuple[bool, int]] = []
+        self.kept: dict[str, list[Any]] = {kind: [] for kind in keep}
         self.peer: tuple[str, int] | None = None
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -91,6 +95,8 @@ class Listener:
                     self._last_beat_s = time.monotonic()
                     self.send(m.MAVLink_heartbeat_message(m.MAV_TYPE_GCS, 8, 0, 0, 4, 3))
                 self.latest[kind] = msg
+                if kind in self.kept:
+                    self.kept[kind].append(msg)
                 if kind == "PARAM_VALUE":
                     self.params[param_id_str(msg.param_id)] = msg
                 elif kind == "HEARTBEAT":

@@ -36,7 +36,14 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 
-from protocol.mavlink import INT32_MAX, MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME, px4_custom_mode
+from protocol import frames
+from protocol.mavlink import (
+    INT32_MAX,
+    MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME,
+    new_parser,
+    parse_datagram,
+    px4_custom_mode,
+)
 from protocol.ports import PortPlan, free_port_offset
 from vehicle_sim.autopilot import parameters, telemetry
 
@@ -48,7 +55,8 @@ CLIENT = (200, 190)  # our pymavlink client's system and component
 HOLD = px4_custom_mode(4, 3)
 OFFBOARD = px4_custom_mode(6, 0)
 ACK_QUIET_S = 0.6  # after an ACK, how long we listen for a (wrong) second one
-KEPT = {"STATUSTEXT", "HOME_POSITION", "AUTOPILOT_VERSION"}  # kept while waiting for others
+KEPT = {"STATUSTEXT", "HOME_POSITION", "AUTOPILOT_VERSION", "PROTOCOL_VERSION", "AVAILABLE_MODES"}
+"""Events and one-shots, kept while waiting for something else (an ACK first)."""
 FLYER_HOME = (-33.85, 151.2, 20.0)  # southern and eastern hemisphere
 FLYER_START = (1.0, -2.0, 0.0)  # ENU: 1 m east, 2 m south of the origin
 
@@ -94,6 +102,8 @@ class Vehicle:
             msg = self.conn.recv_match(blocking=True, timeout=left)
             if msg is None:
                 return None
+            if msg.get_type().startswith("UNKNOWN_"):
+                msg = _newer(msg)
             if msg.get_type() in kinds:
                 return msg
             if msg.get_type() in KEPT:
@@ -174,6 +184,13 @@ class Vehicle:
 
     def armed(self) -> bool:
         return bool(self.heartbeat().base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+def _newer(unknown: Any) -> Any:
+    """A message pymavlink's `all` dialect does not know (PROTOCOL_VERSION is newer),
+    decoded by protocol.mavlink's; unchanged if that fails too."""
+    msgs, _ = parse_datagram(new_parser(), bytes(unknown.get_msgbuf()))
+    return msgs[0] if len(msgs) == 1 else unknown
 
 
 def _one_ack_to_us(acks: list) -> int:
@@ -336,6 +353,12 @@ def test_extended_sys_state_and_home_position_on_the_ground(ground):
         pytest.param(m.MAV_CMD_REQUEST_MESSAGE, (NAN,), m.MAV_RESULT_DENIED, id="req-nan"),
         pytest.param(m.MAV_CMD_SET_MESSAGE_INTERVAL, (30, NAN), m.MAV_RESULT_DENIED, id="iv-nan"),
         pytest.param(m.MAV_CMD_SET_MESSAGE_INTERVAL, (30, -5), m.MAV_RESULT_DENIED, id="iv-neg"),
+        pytest.param(m.MAV_CMD_DO_SET_STANDARD_MODE, (99,), m.MAV_RESULT_FAILED, id="std-99"),
+        pytest.param(
+            m.MAV_CMD_DO_SET_MISSION_CURRENT, (0,), m.MAV_RESULT_TEMPORARILY_REJECTED, id="cur"
+        ),
+        pytest.param(m.MAV_CMD_DO_CHANGE_SPEED, (1, 50.0), m.MAV_RESULT_DENIED, id="speed-50"),
+        pytest.param(m.MAV_CMD_DO_CHANGE_SPEED, (1, NAN), m.MAV_RESULT_DENIED, id="speed-nan"),
     ],
 )
 def test_command_long_result_codes_one_ack_to_the_sender(ground, command, params, expected):
@@ -506,6 +529,10 @@ def test_parameter_list_has_every_index_once_and_each_rereads_by_index(ground):
         ("BAT_CRIT_THR", 0.25),  # above BAT_LOW_THR
         ("POS_K1", NAN),
         ("COM_OF_LOSS_T", -1.0),
+        ("GF_ACTION", 4.0),  # flight termination: not offered
+        ("GF_MAX_HOR_DIST", -5.0),
+        ("NAV_RCL_ACT", 7.0),
+        ("MPC_HOLD_DZ", 0.9),
     ],
 )
 def test_refused_parameter_set_echoes_the_value_in_force(ground, name, value):
@@ -596,6 +623,230 @@ def test_autopilot_version_capabilities_on_request(ground):
         assert av.uid & 0xFF == 1  # vehicle 1
         major, minor, patch = telemetry.SOFTWARE_VERSION
         assert av.flight_sw_version == major << 24 | minor << 16 | patch << 8
+
+
+# =========================================================== mission, fence and rally
+
+
+GROUND_HOME = frames.Home()  # the ground vehicle's origin (default --home), start 2 E 3 N
+MISSION, FENCE, RALLY = 0, 1, 2
+REL = m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+
+
+def _ll(home: frames.Home, east: float, north: float) -> tuple[int, int]:
+    lat, lon, _ = frames.enu_to_geodetic(home, (east, north, 0.0))
+    return round(lat * 1e7), round(lon * 1e7)
+
+
+def _item(seq, cmd, xy=(0, 0), z=0.0, p1=0.0, p2=0.0, t=MISSION, frame=REL):
+    return m.MAVLink_mission_item_int_message(
+        1, 1, seq, frame, cmd, 0, 1, p1, p2, 0.0, NAN, xy[0], xy[1], z, t
+    )
+
+
+def _ours(msg: Any) -> Any:
+    """`msg` decoded by protocol.mavlink's dialect (the opaque-id extensions that
+    pymavlink's `all` lacks)."""
+    (out,), _ = parse_datagram(new_parser(), bytes(msg.get_msgbuf()))
+    return out
+
+
+def _upload(v: Vehicle, items: list[Any], t: int = MISSION) -> tuple[Any, list[int]]:
+    """Answer the vehicle's requests with `items`: (the final MISSION_ACK, the seqs asked)."""
+    v.drain()
+    v.conn.mav.mission_count_send(1, 1, len(items), t)
+    asked = []
+    while True:
+        msg = v.wait(["MISSION_REQUEST_INT", "MISSION_ACK"], 5.0)
+        if msg.get_type() == "MISSION_ACK":
+            assert (msg.target_system, msg.target_component) == CLIENT
+            return _ours(msg), asked
+        assert msg.mission_type == t and (msg.target_system, msg.target_component) == CLIENT
+        asked.append(msg.seq)
+        v.conn.mav.send(items[msg.seq])
+
+
+def _download(v: Vehicle, t: int = MISSION) -> tuple[Any, list[Any]]:
+    v.drain()
+    v.conn.mav.mission_request_list_send(1, 1, t)
+    count = _ours(v.wait("MISSION_COUNT", 5.0, lambda c: c.mission_type == t))
+    got = []
+    for seq in range(count.count):
+        v.conn.mav.mission_request_int_send(1, 1, seq, t)
+        got.append(v.wait("MISSION_ITEM_INT", 5.0, lambda i, s=seq: i.seq == s))
+    v.conn.mav.mission_ack_send(1, 1, 0, t)
+    return count, got
+
+
+def _square_fence(home: frames.Home, centre: tuple[float, float], half_m: float) -> list[Any]:
+    cx, cy = centre
+    corners = [(-1, -1), (1, -1), (1, 1), (-1, 1)]
+    cmd = m.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
+    return [
+        _item(i, cmd, _ll(home, cx + sx * half_m, cy + sy * half_m), p1=4, t=FENCE)
+        for i, (sx, sy) in enumerate(corners)
+    ]
+
+
+def _mission(n: int) -> list[Any]:
+    wps = [_item(0, m.MAV_CMD_NAV_TAKEOFF, z=3.0)]
+    for k in range(1, n):
+        wps.append(_item(k, m.MAV_CMD_NAV_WAYPOINT, _ll(GROUND_HOME, 2.0 + k, 3.0), 3.0, p2=0.5))
+    return wps
+
+
+def _fields(i: Any) -> tuple:
+    return (i.seq, i.frame, i.command, i.x, i.y, i.z, i.param1, i.param2, i.mission_type)
+
+
+def test_mission_upload_is_requested_in_order_and_acked_with_the_plan_id(ground):
+    ack, asked = _upload(ground, _mission(6))
+    assert ack.type == m.MAV_MISSION_ACCEPTED and ack.mission_type == MISSION
+    assert asked == list(range(6)) and ack.opaque_id != 0
+    again, _ = _upload(ground, _mission(6))
+    assert again.opaque_id == ack.opaque_id  # the same content, the same id
+    other, _ = _upload(ground, _mission(5))
+    assert other.opaque_id not in (0, ack.opaque_id)
+
+
+def test_mission_download_is_the_upload_and_mission_current_names_its_id(ground):
+    items = _mission(7)
+    ack, _ = _upload(ground, items)
+    count, got = _download(ground)
+    assert count.count == 7 and count.opaque_id == ack.opaque_id
+    assert [_fields(i) for i in got] == [_fields(i) for i in items]
+    cur = _ours(ground.wait("MISSION_CURRENT", 3.0, lambda c: c.total == 7))
+    assert cur.mission_id == ack.opaque_id and cur.seq == 0
+    assert cur.mission_state == m.MISSION_STATE_NOT_STARTED
+
+
+def test_fence_and_rally_plans_are_stored_served_and_cleared_with_clear_all(ground):
+    fence = _square_fence(GROUND_HOME, (2.0, 3.0), 10.0)
+    fence_ack, _ = _upload(ground, fence, FENCE)
+    assert fence_ack.type == m.MAV_MISSION_ACCEPTED and fence_ack.mission_type == FENCE
+    rally = [_item(0, m.MAV_CMD_NAV_RALLY_POINT, _ll(GROUND_HOME, 6.0, 3.0), 2.0, t=RALLY)]
+    rally_ack, _ = _upload(ground, rally, RALLY)
+    assert rally_ack.type == m.MAV_MISSION_ACCEPTED
+    count, got = _download(ground, FENCE)
+    assert count.opaque_id == fence_ack.opaque_id
+    assert [_fields(i) for i in got] == [_fields(i) for i in fence]
+    cur = _ours(ground.wait("MISSION_CURRENT", 3.0))
+    assert (cur.fence_id, cur.rally_points_id) == (fence_ack.opaque_id, rally_ack.opaque_id)
+    ss = ground.wait("SYS_STATUS", 3.0)
+    bit = m.MAV_SYS_STATUS_GEOFENCE
+    assert ss.onboard_control_sensors_present & bit and ss.onboard_control_sensors_health & bit
+    ground.drain()
+    ground.conn.mav.mission_clear_all_send(1, 1, m.MAV_MISSION_TYPE_ALL)
+    ack = ground.wait("MISSION_ACK", 5.0)
+    assert ack.type == m.MAV_MISSION_ACCEPTED
+    for t in (MISSION, FENCE, RALLY):
+        count, _ = _download(ground, t)
+        assert count.count == 0 and _ours(count).opaque_id == 0
+    ground.wait("SYS_STATUS", 3.0, lambda x: not x.onboard_control_sensors_present & bit)
+
+
+def test_a_second_client_is_denied_while_an_upload_runs(ground):
+    ground.drain()
+    ground.conn.mav.mission_count_send(1, 1, 3, MISSION)
+    ground.wait("MISSION_REQUEST_INT", 5.0, lambda r: r.seq == 0)
+    mav = ground.conn.mav
+    mav.srcSystem = 201  # another client on the same link
+    try:
+        mav.mission_count_send(1, 1, 2, MISSION)
+        busy = ground.wait("MISSION_ACK", 5.0, lambda a: a.target_system == 201)
+    finally:
+        mav.srcSystem = CLIENT[0]
+    assert busy.type == m.MAV_MISSION_DENIED
+    mav.mission_ack_send(1, 1, m.MAV_MISSION_OPERATION_CANCELLED, MISSION)  # ours: cancelled
+    time.sleep(0.3)
+    ack, _ = _upload(ground, _mission(2))  # and the vehicle takes the next upload
+    assert ack.type == m.MAV_MISSION_ACCEPTED
+
+
+@pytest.mark.parametrize(
+    ("bad", "code"),
+    [
+        (_item(1, m.MAV_CMD_NAV_WAYPOINT, (950_000_000, 0), 3.0), m.MAV_MISSION_INVALID_PARAM5_X),
+        (_item(1, m.MAV_CMD_NAV_WAYPOINT, (0, 0), NAN), m.MAV_MISSION_INVALID_PARAM7),
+        (_item(1, m.MAV_CMD_NAV_WAYPOINT, (0, 0), 3.0, p2=-1.0), m.MAV_MISSION_INVALID_PARAM2),
+        (_item(1, m.MAV_CMD_NAV_WAYPOINT, (0, 0), 3.0, frame=1), m.MAV_MISSION_UNSUPPORTED_FRAME),
+        (_item(1, m.MAV_CMD_DO_JUMP, p1=9, p2=1, frame=2), m.MAV_MISSION_INVALID_PARAM1),
+        (_item(1, 31337), m.MAV_MISSION_UNSUPPORTED),
+    ],
+)
+def test_a_bad_item_ends_the_upload_with_its_code_and_keeps_the_plan(ground, bad, code):
+    good, _ = _upload(ground, _mission(3))
+    items = _mission(3)
+    items[1] = bad
+    ack, asked = _upload(ground, items)
+    assert ack.type == code and asked == [0, 1]
+    count, _ = _download(ground)
+    assert _ours(count).opaque_id == good.opaque_id  # the old plan stands
+
+
+def test_a_count_over_capacity_is_no_space(ground):
+    ground.drain()
+    ground.conn.mav.mission_count_send(1, 1, 501, MISSION)
+    assert ground.wait("MISSION_ACK", 5.0).type == m.MAV_MISSION_NO_SPACE
+
+
+def test_an_abandoned_upload_is_asked_again_5_times_then_cancelled(ground):
+    ground.drain()
+    ground.conn.mav.mission_count_send(1, 1, 2, MISSION)
+    t0 = time.monotonic()
+    requests = ground.collect(
+        ["MISSION_REQUEST_INT", "MISSION_ACK"], 4.0, limit=7
+    )  # 250 ms apart, then the cancellation
+    kinds = [r.get_type() for r in requests]
+    assert kinds == ["MISSION_REQUEST_INT"] * 6 + ["MISSION_ACK"], kinds
+    assert all(r.seq == 0 for r in requests[:6])
+    assert requests[-1].type == m.MAV_MISSION_OPERATION_CANCELLED
+    assert time.monotonic() - t0 >= 1.4  # 5 retries x 250 ms, wall clock
+
+
+def test_a_fence_with_home_outside_is_refused(ground):
+    far = _square_fence(GROUND_HOME, (60.0, 60.0), 10.0)
+    ack, _ = _upload(ground, far, FENCE)
+    assert ack.type == m.MAV_MISSION_ERROR
+    text = ground.wait("STATUSTEXT", 5.0, lambda s: "Fence refused" in s.text)
+    assert "home outside" in text.text
+    count, _ = _download(ground, FENCE)
+    assert count.count == 0
+
+
+# =========================================================== modes and protocol version
+
+
+def test_protocol_version_on_request_and_by_command(ground):
+    for command, p1 in ((m.MAV_CMD_REQUEST_MESSAGE, 300), (m.MAV_CMD_REQUEST_PROTOCOL_VERSION, 1)):
+        assert ground.command(command, p1) == m.MAV_RESULT_ACCEPTED
+        pv = ground.wait("PROTOCOL_VERSION", 3.0)
+        assert (pv.version, pv.min_version, pv.max_version) == (200, 100, 200)
+
+
+def test_available_modes_lists_every_mode_formation_as_an_external_mode(ground):
+    assert ground.command(m.MAV_CMD_REQUEST_MESSAGE, 435, 0) == m.MAV_RESULT_ACCEPTED
+    modes = ground.collect("AVAILABLE_MODES", 3.0, limit=8)
+    assert sorted(x.mode_index for x in modes) == list(range(1, 9))
+    assert {x.number_modes for x in modes} == {8}
+    by_mode = {x.custom_mode: x for x in modes}
+    formation = by_mode[px4_custom_mode(4, 11)]
+    assert formation.standard_mode == 0 and formation.mode_name.rstrip("\x00") == "Formation"
+    assert by_mode[px4_custom_mode(4, 4)].standard_mode == m.MAV_STANDARD_MODE_MISSION
+    assert ground.command(m.MAV_CMD_REQUEST_MESSAGE, 435, 3) == m.MAV_RESULT_ACCEPTED
+    (one,) = ground.collect("AVAILABLE_MODES", 1.5)
+    assert one.mode_index == 3
+
+
+def test_current_mode_follows_a_mode_change_and_standard_modes_are_flown(ground):
+    position = px4_custom_mode(3, 0)
+    assert ground.command(m.MAV_CMD_DO_SET_STANDARD_MODE, m.MAV_STANDARD_MODE_POSITION_HOLD) == 0
+    cur = ground.wait("CURRENT_MODE", 3.0, lambda c: c.custom_mode == position)
+    assert cur.standard_mode == m.MAV_STANDARD_MODE_POSITION_HOLD
+    assert cur.intended_custom_mode == position
+    assert ground.command(m.MAV_CMD_DO_SET_MODE, 1, 4, 3) == 0
+    cur = ground.wait("CURRENT_MODE", 3.0, lambda c: c.custom_mode == HOLD)
+    assert ground.heartbeat(lambda h: h.custom_mode == HOLD, 3.0)
 
 
 # =========================================================== flight (the flyer)
@@ -926,6 +1177,163 @@ def test_offboard_stream_loss_falls_back_to_hold_within_1_s(flyer):
     assert 0.4 <= (hold_ms - sent_ms) / 1000.0 <= 1.0  # COM_OF_LOSS_T 0.5 s, plus ticks
     text = flyer.wait("STATUSTEXT", 5.0, lambda s: "setpoints lost" in s.text)
     assert text.severity == m.MAV_SEVERITY_WARNING and "Hold" in text.text
+
+
+FLYER = frames.Home(*FLYER_HOME)
+
+
+def _here_enu(v: Vehicle) -> tuple[float, float, float]:
+    lpn, _ = _samples(v)
+    return frames.ned_to_enu((lpn.x, lpn.y, lpn.z))
+
+
+def _repos(v: Vehicle, east: float, north: float, up: float) -> int:
+    """DO_REPOSITION as COMMAND_INT (COMMAND_LONG's float32 latitude is 0.4 m coarse here)."""
+    lat, lon, alt = frames.enu_to_geodetic(FLYER, (east, north, up))
+    frame = m.MAV_FRAME_GLOBAL_INT
+    return v.command_int(
+        m.MAV_CMD_DO_REPOSITION, frame, p=(-1, 0, 0, NAN), x=round(lat * 1e7), y=round(lon * 1e7), z=alt
+    )
+
+
+def test_geofence_breach_holds_once_with_statustext_and_sys_status(flyer):
+    _airborne(flyer)
+    e, n, u = _here_enu(flyer)
+    inclusion = _square_fence(FLYER, (e, n), 12.0)
+    exc = m.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION
+    strip = [(e + 3.0, n - 4.0), (e + 4.0, n - 4.0), (e + 4.0, n + 4.0), (e + 3.0, n + 4.0)]
+    exclusion = [_item(4 + i, exc, _ll(FLYER, x, y), p1=4, t=FENCE) for i, (x, y) in enumerate(strip)]
+    ack, _ = _upload(flyer, inclusion + exclusion, FENCE)
+    assert ack.type == m.MAV_MISSION_ACCEPTED
+    bit = m.MAV_SYS_STATUS_GEOFENCE
+    flyer.wait("SYS_STATUS", 3.0, lambda x: x.onboard_control_sensors_health & bit)
+    flyer.drain()
+    assert _repos(flyer, e + 7.0, n, u) == m.MAV_RESULT_ACCEPTED  # inside, across the strip
+    texts = flyer.collect("STATUSTEXT", 8.0, lambda t: "Geofence" in t.text)
+    assert [t.text for t in texts] == ["Geofence breached (fence): Hold"]  # once
+    assert texts[0].severity == m.MAV_SEVERITY_CRITICAL
+    ss = flyer.wait("SYS_STATUS", 3.0)
+    assert ss.onboard_control_sensors_present & bit and not ss.onboard_control_sensors_health & bit
+    x, _, _ = _here_enu(flyer)
+    assert e + 2.9 < x < e + 4.0  # stopped in the strip, near its edge, not at the target
+    assert flyer.heartbeat().custom_mode == HOLD
+    # the operator takes over: back out of the strip, the geofence healthy again
+    assert _repos(flyer, e, n, u) == m.MAV_RESULT_ACCEPTED
+    flyer.wait("SYS_STATUS", 15.0, lambda x: x.onboard_control_sensors_health & bit)
+    flyer.conn.mav.mission_clear_all_send(1, 1, FENCE)
+    assert flyer.wait("MISSION_ACK", 5.0).type == m.MAV_MISSION_ACCEPTED
+
+
+def _still(p: Any) -> bool:
+    return math.sqrt(p.vx**2 + p.vy**2 + p.vz**2) < 0.05
+
+
+def test_reposition_outside_the_geofence_is_denied_and_fences_leaving_the_vehicle_out_refused(
+    flyer,
+):
+    _airborne(flyer)
+    hx, hy, _ = FLYER_START  # home
+    _, _, u = _here_enu(flyer)
+    assert _repos(flyer, hx + 4.0, hy, u) == m.MAV_RESULT_ACCEPTED
+    flyer.wait("LOCAL_POSITION_NED", 20.0, lambda p: abs(p.y - (hx + 4.0)) < 0.1 and _still(p))
+    flyer.drain()
+    ack, _ = _upload(flyer, _square_fence(FLYER, (hx, hy), 2.0), FENCE)  # home in, vehicle out
+    assert ack.type == m.MAV_MISSION_ERROR
+    assert "vehicle outside" in flyer.wait("STATUSTEXT", 5.0, lambda t: "Fence" in t.text).text
+    ack, _ = _upload(flyer, _square_fence(FLYER, (hx, hy), 8.0), FENCE)
+    assert ack.type == m.MAV_MISSION_ACCEPTED
+    flyer.drain()
+    assert _repos(flyer, hx + 12.0, hy, u) == m.MAV_RESULT_DENIED
+    assert "outside the geofence" in flyer.wait("STATUSTEXT", 5.0).text
+    assert _repos(flyer, hx + 1.0, hy, u) == m.MAV_RESULT_ACCEPTED
+    flyer.conn.mav.mission_clear_all_send(1, 1, FENCE)
+    assert flyer.wait("MISSION_ACK", 5.0).type == m.MAV_MISSION_ACCEPTED
+
+
+class StickClient:
+    """Sends MANUAL_CONTROL at 20 Hz (MAVSDK's minimum is 10) while it reads the
+    vehicle's messages: a command in between (`then`) is sent without a gap in the
+    sticks, which COM_RC_LOSS_T (0.5 s) would take for a loss."""
+
+    def __init__(self, v: Vehicle) -> None:
+        self.v = v
+        self.mode: int | None = None
+        """custom_mode of the latest CURRENT_MODE."""
+
+    def send(
+        self, x: int, y: int, z: int, r: int, seconds: float, target: int = 1, then=None
+    ) -> Any:
+        """Stream these sticks for `seconds` (`then()` after 0.3 s); the last
+        LOCAL_POSITION_NED seen."""
+        t0 = time.monotonic()
+        next_send = t0
+        last = None
+        while (now := time.monotonic()) - t0 < seconds:
+            if now >= next_send:
+                self.v.conn.mav.manual_control_send(target, x, y, z, r, 0)
+                next_send += 0.05
+            if then is not None and now - t0 > 0.3:
+                then()
+                then = None
+            msg = self.v.conn.recv_match(blocking=True, timeout=0.01)
+            if msg is None:
+                continue
+            if msg.get_type() == "LOCAL_POSITION_NED":
+                last = msg
+            elif msg.get_type() == "CURRENT_MODE":
+                self.mode = msg.custom_mode
+            elif msg.get_type() in KEPT:
+                self.v.backlog.append(msg)
+        return last
+
+    def position_mode(self) -> None:
+        """Sticks centred, then Position mode (PX4 wants the sticks first)."""
+        self.send(0, 0, 500, 0, 1.5, then=lambda: self.v.send_long(m.MAV_CMD_DO_SET_MODE, 1, 3, 0))
+        assert self.mode == POSITION
+
+
+POSITION = px4_custom_mode(3, 0)
+
+
+def test_manual_control_in_position_mode_moves_with_the_sticks_and_holds_centred(flyer):
+    _airborne(flyer)
+    sticks = StickClient(flyer)
+    sticks.position_mode()
+    yaw = flyer.wait("ATTITUDE", 0.2).yaw  # NED heading
+    start = sticks.send(0, 0, 500, 0, 1.0)
+    moved = sticks.send(700, 0, 500, 0, 3.0)  # forward
+    dn, de = moved.x - start.x, moved.y - start.y
+    along = dn * math.cos(yaw) + de * math.sin(yaw)
+    across = abs(-dn * math.sin(yaw) + de * math.cos(yaw))
+    assert along > 3.0 and across < 0.2 * along, (dn, de, yaw)
+    assert abs(moved.z - start.z) < 0.2
+    sticks.send(0, 0, 500, 0, 2.0)  # centred: it stops ...
+    held = sticks.send(0, 0, 500, 0, 0.2)
+    later = sticks.send(0, 0, 500, 0, 2.0)  # ... and stays
+    assert math.dist((held.x, held.y, held.z), (later.x, later.y, later.z)) < 0.1
+    for bad in ((700, 0, 500, 0, 2), (-32768, 1001, 500, 0, 1)):  # another system's; out of range
+        sticks.send(*bad[:4], 0.3, target=bad[4])
+        now = sticks.send(0, 0, 500, 0, 0.3)
+        assert math.dist((now.x, now.y), (later.x, later.y)) < 0.1 and sticks.mode == POSITION
+    sticks.send(-32768, 1001, 500, 0, 1.5)  # only refused sticks: they keep nothing alive
+    assert sticks.mode == px4_custom_mode(4, 5)  # lost: NAV_RCL_ACT, Return
+    assert flyer.command(m.MAV_CMD_DO_SET_MODE, 1, 4, 3) == 0
+
+
+def test_manual_control_loss_in_position_mode_does_nav_rcl_act(flyer):
+    _airborne(flyer)
+    flyer.conn.mav.param_set_send(1, 1, b"NAV_RCL_ACT", 1.0, m.MAV_PARAM_TYPE_REAL32)  # Hold
+    flyer.wait("PARAM_VALUE", 5.0, lambda p: p.param_id == "NAV_RCL_ACT" and p.param_value == 1)
+    sticks = StickClient(flyer)
+    sticks.position_mode()
+    last = sticks.send(0, 0, 500, 0, 1.0)  # then the stream stops
+    flyer.wait("CURRENT_MODE", 10.0, lambda c: c.custom_mode == HOLD)
+    hold_ms = flyer.wait("LOCAL_POSITION_NED", 5.0).time_boot_ms
+    assert 0.4 <= (hold_ms - last.time_boot_ms) / 1000.0 <= 1.0  # COM_RC_LOSS_T 0.5 s
+    text = flyer.wait("STATUSTEXT", 5.0, lambda s: "Manual control lost" in s.text)
+    assert text.text == "Manual control lost: Hold" and text.severity == m.MAV_SEVERITY_CRITICAL
+    flyer.conn.mav.param_set_send(1, 1, b"NAV_RCL_ACT", 2.0, m.MAV_PARAM_TYPE_REAL32)
+    flyer.wait("PARAM_VALUE", 5.0, lambda p: p.param_id == "NAV_RCL_ACT" and p.param_value == 2)
 
 
 def test_land_disarms_by_itself_with_statustext(flyer):
