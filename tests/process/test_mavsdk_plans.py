@@ -81,6 +81,13 @@ def _enu(pos: Any) -> tuple[float, float, float]:
     return frames.geodetic_to_enu(HOME, pos.latitude_deg, pos.longitude_deg, pos.absolute_altitude_m)
 
 
+async def _pos(system: System) -> tuple[float, float, float]:
+    """The vehicle's position now, ENU about HOME (a new subscription may start empty)."""
+    tel = TelemetryAsync(system)
+    pos = await _until(tel.position, lambda p: math.isfinite(p.latitude_deg), 10.0, "position")
+    return _enu(pos)
+
+
 async def _until(
     get: Callable[[], Awaitable[T]], cond: Callable[[T], bool], timeout_s: float, what: str
 ) -> T:
@@ -144,14 +151,22 @@ async def _goto(system: System, east: float, north: float) -> None:
 
 
 async def _settled(system: System, what: str, timeout_s: float = STEP_S) -> tuple[float, ...]:
+    """Where the vehicle stopped: slower than 5 cm/s for a whole second (a braking
+    vehicle is still for an instant at the far end of its overshoot)."""
     tel = TelemetryAsync(system)
-    await _until(
-        tel.velocity_ned,
-        lambda v: math.sqrt(v.north_m_s**2 + v.east_m_s**2 + v.down_m_s**2) < 0.05,
-        timeout_s,
-        what,
-    )
-    return _enu(await tel.position())
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout_s
+    still_since = None
+    while loop.time() < deadline:
+        v = await tel.velocity_ned()
+        if math.sqrt(v.north_m_s**2 + v.east_m_s**2 + v.down_m_s**2) < 0.05:
+            still_since = loop.time() if still_since is None else still_since
+            if loop.time() - still_since >= 1.0:
+                return await _pos(system)
+        else:
+            still_since = None
+        await asyncio.sleep(0.1)
+    raise AssertionError(f"MAVSDK: {what}: not still within {timeout_s} s")
 
 
 # --------------------------------------------------------------- mission
@@ -217,7 +232,7 @@ def test_mission_uploaded_downloaded_flown_in_order_paused_resumed_and_cleared(r
         await _until(tel.flight_mode, lambda f: f == FlightMode.HOLD, 10.0, "paused in Hold")
         here = await _settled(system, "paused")
         await asyncio.sleep(2.0)
-        assert math.dist(here, _enu(await tel.position())) < 0.15  # it holds
+        assert math.dist(here, await _pos(system)) < 0.15  # it holds
         assert (await mission.mission_progress()).current == progress.current  # not advancing
         paused = listener.wait(
             "MISSION_CURRENT", lambda c: c.mission_state == m.MISSION_STATE_PAUSED, 5.0
@@ -228,7 +243,7 @@ def test_mission_uploaded_downloaded_flown_in_order_paused_resumed_and_cleared(r
         reached = [r.seq for r in listener.kept["MISSION_ITEM_REACHED"][reached_before:]]
         assert reached == list(range(raw_total)), reached  # every item, in order, once
         assert paused.seq >= progress.current
-        landed = _enu(await tel.position())
+        landed = await _pos(system)
         assert math.hypot(*landed[:2]) < 0.3  # home
 
         await mission.clear_mission()
@@ -292,7 +307,7 @@ def test_set_current_speed_is_the_speed_flown(rig: Rig):
             while loop.time() < end:
                 v = await tel.velocity_ned()
                 fastest = max(fastest, math.hypot(v.north_m_s, v.east_m_s))
-                p = _enu(await tel.position())
+                p = await _pos(system)
                 if abs(p[0] - east) < 0.05 and fastest > 0.5:
                     break
                 await asyncio.sleep(0.05)
@@ -328,7 +343,7 @@ def test_manual_control_in_position_mode_moves_holds_and_returns_when_lost(rig: 
             heading = math.radians((await tel.heading()).heading_deg)  # NED, from north
             for x, y, along in ((0.7, 0.0, (math.cos(heading), math.sin(heading))),
                                 (0.0, 0.7, (-math.sin(heading), math.cos(heading)))):  # fmt: skip
-                start = _enu(await tel.position())
+                start = await _pos(system)
                 sticks[:2] = [x, y]
                 await asyncio.sleep(2.5)
                 sticks[:2] = [0.0, 0.0]
@@ -338,14 +353,14 @@ def test_manual_control_in_position_mode_moves_holds_and_returns_when_lost(rig: 
                 across = abs(-dn * along[1] + de * along[0])
                 assert moved > 2.0 and across < 0.25 * moved, (x, y, dn, de)
                 await asyncio.sleep(2.0)
-                assert math.dist(held, _enu(await tel.position())) < 0.1  # it holds
+                assert math.dist(held, await _pos(system)) < 0.1  # it holds
         finally:
             sending[0] = False
             await task
         # the sticks stop: after COM_RC_LOSS_T, NAV_RCL_ACT (PX4's default: Return)
         await _until(tel.flight_mode, lambda f: f == FlightMode.RETURN_TO_LAUNCH, 10.0, "Return")
         await _until(tel.armed, lambda a: not a, 2 * STEP_S, "returned and landed")
-        assert math.hypot(*_enu(await tel.position())[:2]) < 0.3
+        assert math.hypot(*(await _pos(system))[:2]) < 0.3
         await param.set_param_float("COM_RC_LOSS_T", 0.5)
 
     _run(rig, phase)
@@ -371,7 +386,7 @@ def test_return_lands_at_the_nearest_rally_point(rig: Rig):
         await action.return_to_launch()
         await _until(tel.flight_mode, lambda f: f == FlightMode.RETURN_TO_LAUNCH, 10.0, "Return")
         await _until(tel.armed, lambda a: not a, 2 * STEP_S, "returned and landed")
-        landed = _enu(await tel.position())
+        landed = await _pos(system)
         assert math.dist(landed[:2], rally_en[0]) < 0.3, landed
 
     _run(rig, phase)

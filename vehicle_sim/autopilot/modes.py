@@ -16,11 +16,14 @@ uploaded mission (vehicle_sim.autopilot.mission); MISSION_START starts it.
 
 Modes:
 - HOLD (PX4 Hold) and POSITION: hold a point; `reposition` moves that point
-  (DO_REPOSITION), the carrot travelling at MPC_XY_CRUISE.
+  (DO_REPOSITION, in Hold), the carrot travelling at MPC_XY_CRUISE. In POSITION
+  fresh MANUAL_CONTROL sticks move the carrot (vehicle_sim.autopilot.manual),
+  with their velocity as the tracker's feed-forward; centred sticks hold.
 - TAKEOFF: climb straight up to MIS_TAKEOFF_ALT (or the height asked) above
   home at MPC_Z_V_AUTO_UP, then HOLD.
 - LAND: descend at MPC_LAND_SPEED; disarm COM_DISARM_LAND after touchdown.
-- RTL: climb to RTL_RETURN_ALT above home, fly home at MPC_XY_CRUISE, LAND.
+- RTL: climb to RTL_RETURN_ALT above home (under a GF_MAX_VER_DIST ceiling),
+  fly to the return point at MPC_XY_CRUISE, LAND.
 - OFFBOARD: follow the client's setpoints (position, velocity, or both with
   the velocity as feed-forward); HOLD after COM_OF_LOSS_T without one.
 - MISSION: the uploaded mission's items move the carrot (vehicle_sim.autopilot.mission);
@@ -29,6 +32,8 @@ Modes:
 Speeds: MPC_XY_CRUISE, or the speed of the last DO_CHANGE_SPEED (command or
 mission item) until disarmed. Return flies to the nearest of home and the rally
 points (PX4 RTL_TYPE 0) and lands there.
+The geofence and the loss of manual control are checked after this logic, in
+every mode (vehicle_sim.autopilot.guards).
 Armed on the ground without taking off, the vehicle disarms after
 COM_DISARM_PRFLT. Disarmed, it stays in Hold, Position, Offboard or Mission (a
 client may pick them before arming, as with PX4; Offboard still needs its setpoint

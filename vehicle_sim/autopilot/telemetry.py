@@ -11,7 +11,8 @@ yaw (from north, clockwise; a vehicle whose ENU yaw is 0 faces east: 90 deg).
 Streams (default rates per link in DEFAULT_INTERVALS_S / GCS_LINK_INTERVALS_S,
 each changed by SET_MESSAGE_INTERVAL and sent once by REQUEST_MESSAGE):
 HEARTBEAT, SYS_STATUS (sensor bits; the pre-arm bit is healthy when an arm
-request would be accepted; battery voltage, current and remaining charge),
+request would be accepted; GEOFENCE present with a fence, unhealthy while
+breached; battery voltage, current and remaining charge),
 EXTENDED_SYS_STATE, ATTITUDE, ATTITUDE_QUATERNION, LOCAL_POSITION_NED,
 GLOBAL_POSITION_INT, GPS_RAW_INT, HOME_POSITION, BATTERY_STATUS (the model of
 vehicle_sim.core.battery). AUTOPILOT_VERSION is sent on request only (interval 0
@@ -160,7 +161,7 @@ def sys_status(
     """Sensors present, enabled and healthy; the pre-arm check passes when an
     arm request would be accepted (on the ground, or armed already); battery
     unhealthy at the critical level; GEOFENCE present and enabled with a fence
-    plan or a distance limit, unhealthy while breached."""
+    plan or a distance limit, healthy unless breached."""
     present = _SENSORS
     health = _SENSORS
     if not (ap.armed or body.landed):
@@ -169,8 +170,8 @@ def sys_status(
         health &= ~m.MAV_SYS_STATUS_SENSOR_BATTERY
     if ap.fence_watch.enabled:
         present |= m.MAV_SYS_STATUS_GEOFENCE
-        if not ap.fence_watch.breached:
-            health |= m.MAV_SYS_STATUS_GEOFENCE
+    if not ap.fence_watch.breached:  # healthy without a fence too (MAVProxy: "fence breach")
+        health |= m.MAV_SYS_STATUS_GEOFENCE
     return m.MAVLink_sys_status_message(
         present,
         present,

@@ -24,8 +24,9 @@ sender and applies interval changes per link), vehicle_sim.autopilot.telemetry b
 every message, vehicle_sim.autopilot.events words the STATUSTEXTs (found by comparing
 the autopilot state before and after a command or a tick, sent on both
 links), vehicle_sim.core.battery drains with the rotors' thrust each tick, and
-vehicle_sim.autopilot.param_server answers the parameter protocol. Messages addressed to
-another system or component are dropped and counted.
+vehicle_sim.autopilot.param_server answers the parameter protocol, MANUAL_CONTROL is
+decoded by vehicle_sim.autopilot.manual (refused values counted in the input faults).
+Messages addressed to another system or component are dropped and counted.
 """
 
 from __future__ import annotations
