@@ -138,27 +138,27 @@ def _offboard_velocity(f: Flight, vel) -> None:
 
 def test_hold_breach_stops_the_vehicle_and_acts_once_until_it_is_back_inside():
     f = _flying(guards.HOLD)
-    assert f.ap.fence_watch.enabled and f.ap.fence_watch.count == 0
+    assert f.ap.fence_watch.enabled and f.ap.fence_watch.breaches == 0
     _goto(f, (9.0, 0.0, 3.0))
     f.run(8.0)
     w = f.ap.fence_watch
-    assert f.ap.mode is Mode.HOLD and w.count == 1 and w.action == guards.HOLD
+    assert f.ap.mode is Mode.HOLD and w.breaches == 1 and w.action == guards.HOLD
     assert w.breached == BREACH_FENCE and w.acted
     assert 4.9 < f.pos[0] < 6.5, f.pos  # stopped about the edge, not at the target
     f.run(5.0)  # hovering on the boundary: latched, no breach after breach
-    assert f.ap.fence_watch.count == 1 and f.ap.fence_watch.breached == BREACH_FENCE
+    assert f.ap.fence_watch.breaches == 1 and f.ap.fence_watch.breached == BREACH_FENCE
     _goto(f, (7.0, 0.0, 3.0))  # the operator takes over, farther out: no repeat
     f.run(4.0)
-    assert f.ap.mode is Mode.HOLD and f.ap.fence_watch.count == 1 and f.pos[0] > 6.5
+    assert f.ap.mode is Mode.HOLD and f.ap.fence_watch.breaches == 1 and f.pos[0] > 6.5
     f.ap, _ = set_mode(f.ap, f.body, Mode.POSITION, f.t, f.p)
     f.run(1.0)
-    assert f.ap.fence_watch.count == 1
+    assert f.ap.fence_watch.breaches == 1
     _goto(f, (0.0, 0.0, 3.0))
     f.run(5.0)
     assert f.ap.fence_watch.breached == 0 and not f.ap.fence_watch.acted
     _goto(f, (0.0, -9.0, 3.0))  # out again: a new breach
     f.run(8.0)
-    assert f.ap.fence_watch.count == 2 and f.ap.mode is Mode.HOLD
+    assert f.ap.fence_watch.breaches == 2 and f.ap.mode is Mode.HOLD
 
 
 def test_return_and_land_actions_and_what_a_breach_does_while_returning():
@@ -182,7 +182,7 @@ def test_return_and_land_actions_and_what_a_breach_does_while_returning():
     f.run(4.0)
     f.ap, _ = set_mode(f.ap, f.body, Mode.RTL, f.t, f.p)
     f.run(12.0)
-    assert f.ap.fence_watch.count == 1 and f.ap.fence_watch.action == guards.WARN
+    assert f.ap.fence_watch.breaches == 1 and f.ap.fence_watch.action == guards.WARN
     assert f.ap.mode in (Mode.RTL, Mode.LAND) and f.pos[0] > 7.0  # to the rally point
     # a Hold breach interrupts a return
     f = _flying(guards.HOLD)
@@ -199,7 +199,7 @@ def test_offboard_and_formation_flight_are_fenced_too():
     f = _flying(guards.HOLD)
     stream = _offboard_velocity(f, (0.0, 1.5, 0.0))
     f.run(10.0, stream)
-    assert f.ap.mode is Mode.HOLD and f.ap.fence_watch.count == 1 and f.pos[1] < 6.5
+    assert f.ap.mode is Mode.HOLD and f.ap.fence_watch.breaches == 1 and f.pos[1] < 6.5
 
     f = _flying(guards.HOLD)
     f.ap = f.ap._replace(mode=Mode.FORMATION)
@@ -209,7 +209,7 @@ def test_offboard_and_formation_flight_are_fenced_too():
         return FormationInputs((0.0, 0.0, 0.0), lead, 1.0, [], [])
 
     f.run(20.0, inputs=leader)
-    assert f.ap.mode is Mode.HOLD and f.ap.fence_watch.count == 1
+    assert f.ap.mode is Mode.HOLD and f.ap.fence_watch.breaches == 1
     assert 5.0 < f.pos[0] < 6.0
 
 
@@ -219,7 +219,7 @@ def test_distance_and_altitude_limits_and_the_return_altitude_under_the_ceiling(
     _goto(f, (0.0, 0.0, 6.0))
     f.run(5.0)
     w = f.ap.fence_watch
-    assert w.count == 1 and w.breached == BREACH_ALTITUDE and f.pos[2] < 4.5
+    assert w.breaches == 1 and w.breached == BREACH_ALTITUDE and f.pos[2] < 4.5
     f = Flight(AutopilotParams(fence_action=guards.RETURN, fence_max_hor_m=4.0, rtl_alt_m=10.0))
     f.hover()
     _goto(f, (6.0, 0.0, 3.0))
@@ -230,7 +230,7 @@ def test_distance_and_altitude_limits_and_the_return_altitude_under_the_ceiling(
     f.ap, _ = set_mode(f.ap, f.body, Mode.RTL, f.t, f.p)
     assert f.ap.target_enu_m[2] == 3.5  # RTL_RETURN_ALT capped 0.5 m under GF_MAX_VER_DIST
     f.run(30.0)
-    assert f.ap.fence_watch.count == 0 and f.body.landed
+    assert f.ap.fence_watch.breaches == 0 and f.body.landed
 
 
 def test_warn_and_none_actions_keep_the_mode_and_the_breach_text_is_sent_once():
@@ -250,7 +250,7 @@ def test_warn_and_none_actions_keep_the_mode_and_the_breach_text_is_sent_once():
     _goto(f, (9.0, 0.0, 3.0))
     texts.clear()
     f.run(8.0, watch)
-    assert f.ap.fence_watch.count == 1 and texts == []  # GF_ACTION 0: nothing said
+    assert f.ap.fence_watch.breaches == 1 and texts == []  # GF_ACTION 0: nothing said
 
 
 def test_breach_event_names_the_reason_and_the_mode_with_a_critical_severity():
@@ -270,11 +270,11 @@ def test_a_disarmed_vehicle_outside_acts_once_it_flies():
     f.ap = f.ap._replace(fence=fence_of(polygon_items(INC_POLY, SQUARE)))
     f.run(0.5)
     w = f.ap.fence_watch
-    assert w.breached == BREACH_FENCE and w.count == 0 and not w.acted
+    assert w.breached == BREACH_FENCE and w.breaches == 0 and not w.acted
     f.ap, _ = arm(f.ap, f.body, True, False)
     f.ap, _ = takeoff(f.ap, f.body, f.p, 3.0)
     f.run(3.0)
-    assert f.ap.fence_watch.count == 1 and f.ap.mode is Mode.HOLD and f.pos[2] < 2.0
+    assert f.ap.fence_watch.breaches == 1 and f.ap.mode is Mode.HOLD and f.pos[2] < 2.0
 
 
 def test_sys_status_geofence_bits():
@@ -371,7 +371,7 @@ def test_any_walk_is_reported_once_per_excursion(seed: int, action: int):
                 for e in events.transition(before, ap, False, False, False)
             )
         assert all(math.isfinite(v) for v in (*ap.ref_enu_m, *ap.target_enu_m))
-    assert ap.fence_watch.count == runs
+    assert ap.fence_watch.breaches == runs
     assert texts == (runs if action != guards.NONE else 0)
 
 
@@ -438,9 +438,41 @@ def test_hold_return_land_stop_within_the_braking_distance(action, speed, headin
         out = _outside_m(pts, r, fl.pos)
         worst[0] = max(worst[0], out)
         v = fl.body.vel_enu_mps
-        still[0] = still[0] + 1 if fl.ap.fence_watch.count and math.hypot(*v[:2]) < 0.05 else 0
+        still[0] = still[0] + 1 if fl.ap.fence_watch.breaches and math.hypot(*v[:2]) < 0.05 else 0
         return still[0] < 100  # stopped for a second after the breach: done
 
     f.run(r / speed + 8.0, tick)
-    assert f.ap.fence_watch.count == 1 and f.ap.mode is not Mode.OFFBOARD
+    assert f.ap.fence_watch.breaches == 1 and f.ap.mode is not Mode.OFFBOARD
     assert worst[0] <= _braking_m(speed) + speed * 2 * DT + 0.05, (worst[0], _braking_m(speed))
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.sampled_from([INC_POLY, EXC_POLY, INC_CIRCLE, EXC_CIRCLE]),
+            st.integers(-900_000_000, 900_000_000),
+            st.integers(-1_800_000_000, 1_800_000_000),
+            st.floats(1e-3, 3.4e38),
+        ),
+        min_size=1,
+        max_size=6,
+    ),
+    st.tuples(st.floats(-1e6, 1e6), st.floats(-1e6, 1e6), st.floats(-1e3, 1e4)),
+)
+def test_any_accepted_fence_gives_a_finite_answer_anywhere(raw, pos):
+    """Fence items at the edges of what the upload accepts (poles, the date line,
+    radii up to FLT_MAX, degenerate triangles): the geometry and the rule never raise."""
+    items = []
+    for cmd, x, y, p1 in raw:
+        n = 3 if cmd in (INC_POLY, EXC_POLY) else 1
+        for _ in range(n):
+            items.append(
+                fence_item(len(items), cmd, 0, 0, 3 if n == 3 else p1)._replace(x=x, y=y)
+            )
+    fence = fence_of(items)
+    assert geofence.breach(fence, pos, (0.0, 0.0, 0.0), 5.0, 5.0) in range(8)
+    body = landed_state(pos)._replace(landed=False)
+    ap = initial_autopilot(body)._replace(armed=True, fence=fence, mode=Mode.HOLD)
+    out = guards.step(ap, body, 0.0, AutopilotParams())
+    assert all(math.isfinite(v) for v in (*out.ref_enu_m, *out.target_enu_m))

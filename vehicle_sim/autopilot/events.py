@@ -62,7 +62,7 @@ def changed(a: AutopilotState, b: AutopilotState, landed_a: bool, landed_b: bool
         a.armed != b.armed
         or a.mode != b.mode
         or landed_a != landed_b
-        or a.fence_watch.count != b.fence_watch.count
+        or a.fence_watch.breaches != b.fence_watch.breaches
         or a.manual_losses != b.manual_losses
     )
 
@@ -76,7 +76,7 @@ def failsafes(before: AutopilotState, after: AutopilotState) -> list[Event]:
     manual control, with the mode each switched to."""
     out: list[Event] = []
     w = after.fence_watch
-    if w.count != before.fence_watch.count and w.action in FENCE_ACTION_NAMES:
+    if w.breaches != before.fence_watch.breaches and w.action in FENCE_ACTION_NAMES:
         text = f"Geofence breached ({reason_text(w.breached)})"
         name = FENCE_ACTION_NAMES[w.action]
         severity = Severity.CRITICAL if name else Severity.WARNING

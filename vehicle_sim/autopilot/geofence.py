@@ -81,7 +81,7 @@ class FenceWatch(NamedTuple):
     """This breach was handled (its action taken, reported): a breach acts once."""
     action: int = 0
     """The GF_ACTION applied at the last breach (1 when only warned)."""
-    count: int = 0
+    breaches: int = 0
     """Breaches acted on since start (one per excursion)."""
     latch_enu_m: Vec3 | None = None
     """The target the breach's action set (Hold or Land at the breach point, Return's

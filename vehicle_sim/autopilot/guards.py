@@ -18,7 +18,7 @@ action); a Hold breach interrupts a Return or a Land. The action is the operator
 undo: any mode change takes over (PX4 clears the geofence failsafe on a mode change),
 and the breach acts again only after the vehicle has been back inside (or disarmed: a
 vehicle armed outside acts once it is in the air). Each breach that
-acts is counted (`FenceWatch.count`) and reported once in a STATUSTEXT
+acts is counted (`FenceWatch.breaches`) and reported once in a STATUSTEXT
 (vehicle_sim.autopilot.events), unless GF_ACTION is 0.
 
 Manual control (vehicle_sim.autopilot.manual): in Position mode, armed and in the air, no
@@ -74,7 +74,7 @@ def geofence_step(
     w = ap.fence_watch
     if not fence_enabled(ap, p):
         if w.enabled or w.breached or w.acted:
-            return ap._replace(fence_watch=FenceWatch(count=w.count, action=w.action))
+            return ap._replace(fence_watch=FenceWatch(action=w.action, breaches=w.breaches))
         return ap
     reasons = geofence.breach(
         ap.fence, body.pos_enu_m, ap.home_enu_m, p.fence_max_hor_m, p.fence_max_ver_m
@@ -98,7 +98,7 @@ def geofence_step(
     action = p.fence_action if p.fence_action in FENCE_ACTIONS else HOLD
     ap, taken = _act(ap, body, action, t_s, p)
     latch = ap.target_enu_m if taken in (HOLD, RETURN, LAND) else None
-    watch = FenceWatch(True, reasons, True, taken, w.count + 1, latch, ap.mode.value)
+    watch = FenceWatch(True, reasons, True, taken, w.breaches + 1, latch, ap.mode.value)
     return ap._replace(fence_watch=watch)
 
 
