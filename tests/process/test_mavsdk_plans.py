@@ -20,7 +20,7 @@ import math
 from collections.abc import AsyncIterator, Awaitable, Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import pytest
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk, System
@@ -31,19 +31,18 @@ from mavsdk.asyncio.plugins.mission import MissionAsync
 from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
-from mavsdk.exceptions import MavsdkError
 from mavsdk.plugins.action import ActionError
 from mavsdk.plugins.geofence import FenceType, GeofenceData, Point, Polygon
 from mavsdk.plugins.mission import MissionItem, MissionPlan
 from mavsdk.plugins.mission_raw import MissionItem as RawItem
 from sitl import CLI, Listener, child_process
+from test_clients_mavsdk import _until
 
 from protocol import frames
 from protocol.mavlink import mavlink2
 from protocol.ports import PortPlan, free_port_offset
 
 m = mavlink2
-T = TypeVar("T")
 HOME = frames.Home()
 STARTUP_S = 90.0
 STEP_S = 60.0
@@ -86,25 +85,6 @@ async def _pos(system: System) -> tuple[float, float, float]:
     tel = TelemetryAsync(system)
     pos = await _until(tel.position, lambda p: math.isfinite(p.latitude_deg), 10.0, "position")
     return _enu(pos)
-
-
-async def _until(
-    get: Callable[[], Awaitable[T]], cond: Callable[[T], bool], timeout_s: float, what: str
-) -> T:
-    loop = asyncio.get_running_loop()
-    deadline = loop.time() + timeout_s
-    last: object = None
-    while loop.time() < deadline:
-        try:
-            value = await get()
-        except MavsdkError as exc:
-            last = exc
-        else:
-            last = value
-            if cond(value):
-                return value
-        await asyncio.sleep(0.1)
-    raise AssertionError(f"MAVSDK: {what} not seen in {timeout_s} s (last: {last!r})")
 
 
 @contextlib.asynccontextmanager
