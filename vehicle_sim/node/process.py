@@ -32,6 +32,7 @@ Messages addressed to another system or component are dropped and counted.
 from __future__ import annotations
 
 import collections
+import errno
 import math
 import select
 import signal
@@ -47,6 +48,7 @@ from protocol.mavlink import (
     AUTOPILOT_COMPID,
     mavlink2,
 )
+from protocol.named_values import DHAT_NAME, FORM_AVD_NAME
 from protocol.ports import PortPlan
 from protocol.session import client_config, open_session, use_single_worker_runtime
 from vehicle_sim.autopilot import commands as mav_commands
@@ -67,6 +69,7 @@ from vehicle_sim.onboard import (
     FormationInputs,
     OnboardConfig,
     OnboardState,
+    form_avd,
     onboard_config,
     vehicle_tick,
 )
@@ -100,6 +103,9 @@ class VehicleProcess(ClockLoops):
     signing_key: bytes | None = None
     """MAVLink 2 signing (protocol.signing): both links sign what they send
     (link ids 0 and 1) and take in only fresh messages signed with this key."""
+    api_accepts_unsigned: bool = False
+    """With a key: the API link takes unsigned messages too (for MAVSDK; the
+    command line allows it on a loopback-bound link only)."""
     impairment: Impairment | None = None
     """Loss and delay of what this vehicle receives (protocol.impair), applied
     independently to the zenoh mailbox and each MAVLink link (random streams
@@ -136,6 +142,7 @@ class VehicleProcess(ClockLoops):
                 signing_key=self.signing_key,
                 link_id=index,
                 impairment=self.impairments[1 + index],
+                accept_unsigned=self.api_accepts_unsigned and index == 0,
             )
             for index, (local, remote) in enumerate(
                 (
@@ -480,11 +487,7 @@ class VehicleProcess(ClockLoops):
             self.tunables().autopilot,
             world_t_s=self.world_t_s,
         )
-        self.flags_since_sample |= (
-            int(info.avoiding)
-            | int(info.prohibited_vehicle) << 1
-            | int(info.prohibited_obstacle) << 2
-        )
+        self.flags_since_sample |= form_avd(info)
         body = self.state.vehicle.body
         if self.ap.mission is not ap_before.mission or self.ap.mode != ap_before.mode:
             self.services.after_change()
@@ -540,10 +543,10 @@ class VehicleProcess(ClockLoops):
                 if self.flags_since_sample:  # a sample without FORM_AVD has no flag set
                     batch.append(
                         m.MAVLink_named_value_int_message(
-                            t_ms, b"FORM_AVD", self.flags_since_sample
+                            t_ms, FORM_AVD_NAME.encode(), int(self.flags_since_sample)
                         )
                     )
-                batch.append(m.MAVLink_debug_vect_message(b"DHAT", t_ms * 1000, *dh))
+                batch.append(m.MAVLink_debug_vect_message(DHAT_NAME.encode(), t_ms * 1000, *dh))
                 self.flags_since_sample = 0
             if batch:
                 link.send_batch(batch)
@@ -593,7 +596,10 @@ def run_vehicle_cli(
     start_enu_m: tuple[float, float, float],
     signing_key: bytes | None = None,
     impairment: Impairment | None = None,
+    api_accepts_unsigned: bool = False,
 ) -> int:
+    """Run one vehicle until SIGTERM/SIGINT. A port already in use raises the
+    OSError (the command line names the port and its holder)."""
     stop = {"flag": False}
 
     def on_signal(signum: int, frame: object) -> None:
@@ -615,20 +621,30 @@ def run_vehicle_cli(
             should_stop=lambda: stop["flag"],
             signing_key=signing_key,
             impairment=impairment,
+            api_accepts_unsigned=api_accepts_unsigned,
         )
     except Exception as exc:  # zenoh refused, or stopped while waiting for the router
         if stop["flag"]:
             return 0
+        if isinstance(exc, OSError) and exc.errno == errno.EADDRINUSE:
+            raise
         print(f"vehicle {vid}: cannot start: {exc}", flush=True)
         return 1
-    api = plan.vehicle_api_remote(vid)[1]
-    print(
-        f"vehicle {vid}: MAVLink 2 API link -> udp {plan.host}:{api} (MAVSDK: {plan.mavsdk_url(vid)}), "
-        f"ground-station link -> udp {plan.host}:{plan.gcs_port}"
+    api_host, api = plan.vehicle_api_remote(vid)
+    gcs_host, gcs_port = plan.vehicle_gcs_remote(vid)
+    print(  # where each link sends: --api-host and --gcs-host, not --host
+        f"vehicle {vid}: MAVLink 2 API link -> udp {api_host}:{api} (MAVSDK: {plan.mavsdk_url(vid)}), "
+        f"ground-station link -> udp {gcs_host}:{gcs_port}"
         + (f", zenoh {plan.zenoh_endpoint} fleet {fleet!r} ({clock_mode})" if fleet else ""),
         flush=True,
     )
-    if signing_key is not None:
+    if signing_key is not None and api_accepts_unsigned:
+        print(
+            f"vehicle {vid}: MAVLink 2 signing required on the ground-station link; the API "
+            f"link (loopback) also takes unsigned messages (--api-unsigned-loopback)",
+            flush=True,
+        )
+    elif signing_key is not None:
         print(f"vehicle {vid}: MAVLink 2 signing required on both links", flush=True)
     if impairment is not None and impairment.active:
         print(
@@ -650,6 +666,11 @@ def run_vehicle_cli(
             f"rejected payloads {rejected}; ignored MAVLink for "
             f"other systems {proc.ignored_other_target}; dropped input {proc.faults.as_dict()}"
             + (f"; signing rejections {proc.signing_rejections()}" if signing_key else "")
+            + (
+                f"; unsigned accepted on the API link {proc.links[0].unsigned_accepted}"
+                if signing_key and api_accepts_unsigned
+                else ""
+            )
             + _impairment_summary(proc.impairments),
             flush=True,
         )
