@@ -4,11 +4,13 @@ client: one test per rule of the vehicle's MAVLink surface (issue 4).
 Two vehicle processes serve the module:
 - `ground`: stays on the ground, disarmed between tests (identity, streams,
   every command result code, ACK addressing and retries, parameters, message
-  intervals, targeting, capabilities, STATUSTEXT);
+  intervals, targeting, capabilities, STATUSTEXT, the mission, fence and rally
+  protocol, protocol version, available and current modes);
 - `flyer`: flies, the tests in file order (each first brings the vehicle to
   the state it needs): COMMAND_INT arm and takeoff, frame signs and heading,
   DO_REPOSITION, geodetic consistency, battery drain, offboard and its loss,
-  landing.
+  the geofence (a breach, a reposition outside, fences refused in flight),
+  manual control in Position mode and its loss, landing.
 
 Times inside the vehicle are read from its messages (time_boot_ms is simulated
 time), so a slow, shared machine stretches nothing that is checked, except the
