@@ -9,6 +9,7 @@ Hold, Return or Land stops within its braking distance of the fence."""
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 import random
 
@@ -110,6 +111,43 @@ def test_convex_polygon_membership_agrees_with_its_half_planes(cx, cy, r, n, tur
     if min(abs(v) for v in left) < 1e-6 * r * r:
         return  # on an edge to rounding: either answer is right
     assert geofence.inside_polygon(poly, x, y) == all(v > 0 for v in left)
+
+
+def _winding(pts, x, y) -> int:
+    """The winding number of a closed polygon about (x, y), summed turning angles: an
+    independent rule (for a simple polygon, inside iff not 0)."""
+    total = 0.0
+    for (ax, ay), (bx, by) in zip(pts, pts[1:] + pts[:1], strict=True):
+        a = math.atan2(ay - y, ax - x)
+        b = math.atan2(by - y, bx - x)
+        total += math.remainder(b - a, 2 * math.pi)
+    return round(total / (2 * math.pi))
+
+
+def _edge_distance(pts, x, y) -> float:
+    best = math.inf
+    for (ax, ay), (bx, by) in zip(pts, pts[1:] + pts[:1], strict=True):
+        dx, dy = bx - ax, by - ay
+        t = max(0.0, min(1.0, ((x - ax) * dx + (y - ay) * dy) / (dx * dx + dy * dy or 1.0)))
+        best = min(best, math.hypot(x - ax - t * dx, y - ay - t * dy))
+    return best
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(st.tuples(st.floats(0, 2 * math.pi), st.floats(0.5, 20.0)), min_size=3, max_size=16),
+    st.floats(-25, 25),
+    st.floats(-25, 25),
+)
+def test_concave_polygon_membership_agrees_with_the_winding_number(rays, x, y):
+    """Star-shaped (so simple, mostly concave) polygons from random angles and radii."""
+    rays = sorted(rays)
+    if any(b[0] - a[0] < 1e-3 for a, b in itertools.pairwise(rays)):
+        return  # two vertices on one ray: not a simple polygon
+    pts = [(r * math.cos(a), r * math.sin(a)) for a, r in rays]
+    if _edge_distance(pts, x, y) < 1e-6:
+        return  # on an edge to rounding
+    assert geofence.inside_polygon(geofence.polygon(pts), x, y) == (_winding(pts, x, y) != 0)
 
 
 # --------------------------------------------------------------- the rule

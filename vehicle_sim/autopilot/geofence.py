@@ -134,29 +134,24 @@ def inside_circle(c: Circle, x: float, y: float) -> bool:
 
 
 def inside_polygon(p: Polygon, x: float, y: float) -> bool:
-    """Even-odd rule (a ray towards +x); points on an edge count as inside."""
+    """Even-odd rule (a ray towards +x); points on an edge count as inside. One pass
+    over the edges with no call per edge: it runs every control period."""
     if not (p.lo_enu_m[0] <= x <= p.hi_enu_m[0] and p.lo_enu_m[1] <= y <= p.hi_enu_m[1]):
         return False
-    pts = p.vertices_enu_m
+    eps = 1e-9 * max(1.0, p.hi_enu_m[0] - p.lo_enu_m[0], p.hi_enu_m[1] - p.lo_enu_m[1])
     inside = False
-    xj, yj = pts[-1]
-    for xi, yi in pts:
-        if _on_segment(x, y, xi, yi, xj, yj):
-            return True
-        if (yi > y) != (yj > y) and x < (xj - xi) * (y - yi) / (yj - yi) + xi:
-            inside = not inside
+    xj, yj = p.vertices_enu_m[-1]
+    for xi, yi in p.vertices_enu_m:
+        if (yi > y) != (yj > y):  # the edge spans the ray's height: where it crosses it
+            xc = (xj - xi) * (y - yi) / (yj - yi) + xi
+            if abs(x - xc) <= eps:
+                return True  # on the edge (a vertex included)
+            if x < xc:
+                inside = not inside
+        elif yi == y and (xi == x or (yj == y and min(xi, xj) <= x <= max(xi, xj))):
+            return True  # on a vertex, or on a horizontal edge
         xj, yj = xi, yi
     return inside
-
-
-def _on_segment(x: float, y: float, x1: float, y1: float, x2: float, y2: float) -> bool:
-    cross = (x2 - x1) * (y - y1) - (y2 - y1) * (x - x1)
-    scale = max(abs(x2 - x1), abs(y2 - y1), 1.0)
-    if abs(cross) > 1e-9 * scale:
-        return False
-    return min(x1, x2) - 1e-9 <= x <= max(x1, x2) + 1e-9 and min(y1, y2) - 1e-9 <= y <= max(
-        y1, y2
-    ) + 1e-9
 
 
 def inside_fence(fence: Fence, x: float, y: float) -> bool:
