@@ -134,7 +134,7 @@ def test_fence_load_uploads_a_polygon_fence_list_reads_it_back_and_fence_clear(
     points = [_ll(1.0, 1.0), *corners, corners[0]]  # return point, vertices, closing point
     path = rig.dir / "fence.txt"
     path.write_text("".join(f"{lat:.8f} {lon:.8f}\n" for lat, lon in points))
-    at = mp.send(f"fence load {path}")
+    at = loaded = mp.send(f"fence load {path}")
     mp.expect(r"MISSION_ACK: TYPE_FENCE: ACCEPTED", at, 20.0)
     held = _download(listener, m.MAV_MISSION_TYPE_FENCE)
     assert [i.command for i in held] == [m.MAV_CMD_NAV_FENCE_RETURN_POINT] + [
@@ -154,7 +154,9 @@ def test_fence_load_uploads_a_polygon_fence_list_reads_it_back_and_fence_clear(
     assert [int(r[3]) for r in rows] == [i.command for i in held]
     lats = [i.x * 1e-7 for i in held]
     assert [float(r[8]) for r in rows] == pytest.approx(lats, abs=1e-6)  # it saves 6 decimals
-    assert not any("fence breach" in line for line in mp.lines)  # inside: never a breach
+    # MAVProxy reads a clear health bit as a breach (so it said one before any fence):
+    # with the fence, inside it, never
+    assert not any("fence breach" in line for line in mp.lines[loaded:])
 
     at = mp.send("fence clear")
     mp.expect(r"MISSION_ACK: TYPE_FENCE: ACCEPTED", at, 20.0)

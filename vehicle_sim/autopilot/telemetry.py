@@ -161,17 +161,17 @@ def sys_status(
     """Sensors present, enabled and healthy; the pre-arm check passes when an
     arm request would be accepted (on the ground, or armed already); battery
     unhealthy at the critical level; GEOFENCE present and enabled with a fence
-    plan or a distance limit, healthy unless breached."""
+    plan or a distance limit, healthy unless breached (PX4 sends no GEOFENCE bits)."""
     present = _SENSORS
     health = _SENSORS
     if not (ap.armed or body.landed):
         health &= ~m.MAV_SYS_STATUS_PREARM_CHECK
     if battery.charge_level(bat, bp) in ("critical", "empty"):
         health &= ~m.MAV_SYS_STATUS_SENSOR_BATTERY
-    if ap.fence_watch.enabled:
+    if ap.fence_watch.enabled:  # health bits only for what is present (swarm-sitl conform)
         present |= m.MAV_SYS_STATUS_GEOFENCE
-    if not ap.fence_watch.breached:  # healthy without a fence too (MAVProxy: "fence breach")
-        health |= m.MAV_SYS_STATUS_GEOFENCE
+        if not ap.fence_watch.breached:
+            health |= m.MAV_SYS_STATUS_GEOFENCE
     return m.MAVLink_sys_status_message(
         present,
         present,
