@@ -3,8 +3,9 @@
 Events are found by comparing the autopilot state (and the landed flag, and
 the battery level) before and after a tick or a command, so the flight core
 never formats a string (a geofence breach and a loss of manual control are
-counted in the state, vehicle_sim.autopilot.guards, and said once each): the process shell calls `transition` only when one of
-the few compared fields changed. Texts fit STATUSTEXT's 50 characters and use
+counted in the state, vehicle_sim.autopilot.guards, and said once each): the
+process shell calls `transition` only when one of the few compared fields
+changed. Texts fit STATUSTEXT's 50 characters and use
 the mode names QGroundControl shows ("Hold", "Return", ...).
 
 Severities are MAVLink's MAV_SEVERITY values (the same numbers, kept here
