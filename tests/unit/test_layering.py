@@ -39,8 +39,15 @@ PURE = (
     "results",
     "protocol/keys.py",
     "protocol/payloads.py",
+    "protocol/payload_checks.py",
     "protocol/mavlink.py",
     "protocol/mavlink_ext.py",
+    "protocol/mavlink_dialect.py",
+    "protocol/mavlink_params.py",
+    "protocol/px4_modes.py",
+    "protocol/named_values.py",
+    "protocol/faults.py",
+    "protocol/fuzz.py",
     "protocol/frames.py",
     "protocol/impair.py",
 )
@@ -48,10 +55,7 @@ IMPURE = {"socket", "zenoh", "threading", "select", "subprocess", "asyncio", "vi
 MAX_LINES = 500
 NOT_YET_SPLIT = {
     "gcs/station.py",
-    "protocol/mavlink.py",
-    "protocol/payloads.py",
     "swarm_sitl/cli.py",
-    "swarm_sitl/procs.py",
     "vehicle_sim/node/process.py",
 }
 """Files over MAX_LINES that wait for their split by role (issue 15); the list
