@@ -138,6 +138,8 @@ class GroundStation:
     """Wait until one of the file descriptors is readable or the timeout passes."""
     log: Callable[[str], None] = lambda line: print(line, flush=True)
     web: WebHook | None = None
+    safety: bool = True
+    """The vehicles fly with the safety filter (sent in the ScenarioConfig)."""
 
     def __post_init__(self) -> None:
         n = self.scenario.n_vehicles
@@ -317,6 +319,7 @@ class GroundStation:
                 toml_text=self.config_text or self.scenario.source.read_text(encoding="utf-8"),
                 method=self.method,
                 obstacle_names=tuple(o.name for o in self.scenario.obstacles),
+                safety=self.safety,
             ),
         )
 
@@ -358,7 +361,10 @@ class GroundStation:
             if ticks and v not in self.lost  # a lost vehicle's last position is stale
         }
         positions = tuple((v, latest[v].agent_pos_enu_m) for v in sorted(latest))
-        self.bus.put("proximity", payloads.Proximity(t_s=t, positions=positions))
+        velocities = tuple((v, latest[v].agent_vel_enu_mps) for v in sorted(latest))
+        self.bus.put(
+            "proximity", payloads.Proximity(t_s=t, positions=positions, velocities=velocities)
+        )
 
     # --- commanding the fleet -----------------------------------------------------
     def command_all(

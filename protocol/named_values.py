@@ -21,6 +21,12 @@ class FormAvd(enum.IntFlag):
     """Within the prohibited radius r_u of another vehicle."""
     NEAR_OBSTACLE = 4
     """Within the prohibited radius r_o of an obstacle surface."""
+    SAFETY_FILTER = 8
+    """The safety filter changed the formation law's command."""
+    TRAPPED = 16
+    """In a concave trap: held away from its slot, flying the way out."""
+    INFEASIBLE = 32
+    """No command met every safety constraint: braked."""
 
 
 FORM_AVD_NAME: Final = "FORM_AVD"

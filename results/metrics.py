@@ -23,6 +23,23 @@ numbers. The paper does not define its table metrics; ours:
 - safety_violations: entries into a prohibited zone (paper-notes item 2): two
   vehicles within r_u, or a vehicle within r_o of an obstacle surface, counted
   once per entry per pair (vehicle-vehicle or vehicle-obstacle).
+
+The safety filter's (all 0 / False when it is off):
+- filter_active_s: time during which the filter changed at least one
+  vehicle's command; infeasible_s: time during which some vehicle found no
+  command meeting every constraint and braked.
+- stuck_s: time during which at least one vehicle was flagged trapped (held
+  away from a slot it could not reach, vehicle_sim.formation.trap);
+  stuck_at_end: some vehicle still trapped at the last sample.
+- completed: the formation is assembled (every vehicle within
+  ASSEMBLED_TOLERANCE_M of its slot at once) at some sample of the last
+  COMPLETION_WINDOW_S of the run, and nobody is stuck at the end. (The sweep's
+  worlds keep every slot clear of obstacles at the end, so this is reachable.)
+- final_slot_error_m: the largest distance to its slot at the last sample.
+- max_tracker_error_m: the largest distance between a rigid body and the
+  reference agent it tracks, once above 0.5 m (in-process runs only: the agent
+  is not in the telemetry). The filter keeps the agent out of the zones; its
+  margins must cover this for the body to stay out as well.
 """
 
 from __future__ import annotations
@@ -30,6 +47,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numpy as np
 
@@ -38,6 +56,7 @@ from world.obstacles import MeshDistance
 from world.scenario import SAFETY_DISTANCE_M
 
 ASSEMBLED_TOLERANCE_M = 0.1
+COMPLETION_WINDOW_S = 5.0
 SWITCH_WINDOW_S = 10.0
 
 
@@ -133,10 +152,17 @@ class Metrics:
     max_speed_mps: float
     sim_time_s: float
     obstacles_interacted: tuple[str, ...]
+    filter_active_s: float = 0.0
+    infeasible_s: float = 0.0
+    stuck_s: float = 0.0
+    stuck_at_end: bool = False
+    completed: bool = False
+    final_slot_error_m: float = math.nan
+    max_tracker_error_m: float = math.nan
 
-    def as_dict(self) -> dict[str, float | int | list[str]]:
+    def as_dict(self) -> dict[str, float | int | bool | list[str]]:
         """The figures by name, as metrics.json holds them."""
-        out: dict[str, float | int | list[str]] = {}
+        out: dict[str, float | int | bool | list[str]] = {}
         for f in fields(self):
             value = getattr(self, f.name)
             out[f.name] = list(value) if isinstance(value, tuple) else value
@@ -191,4 +217,42 @@ def compute_metrics(
         max_speed_mps=float(speed.max()),
         sim_time_s=float(t[-1] - t[0]),
         obstacles_interacted=tuple(interacted),
+        **safety_metrics(tr, err, dt)._asdict(),
+    )
+
+
+class SafetyFigures(NamedTuple):
+    filter_active_s: float
+    infeasible_s: float
+    stuck_s: float
+    stuck_at_end: bool
+    completed: bool
+    final_slot_error_m: float
+    max_tracker_error_m: float
+
+
+def safety_metrics(tr: Trajectory, err: np.ndarray, dt: float) -> SafetyFigures:
+    """The safety filter's and the trap monitor's metrics (module docstring)."""
+    t = tr.t
+
+    def flags(value: np.ndarray | None) -> np.ndarray:
+        return np.zeros(err.shape, dtype=bool) if value is None else np.asarray(value, bool)
+
+    trapped = flags(tr.trapped)
+    tracker = math.nan
+    if tr.agent_pos_enu_m is not None:
+        gap = np.linalg.norm(tr.pos_enu_m - tr.agent_pos_enu_m, axis=2)
+        airborne = tr.pos_enu_m[:, :, 2] > 0.5  # take-off's lag left out
+        tracker = float(gap[airborne].max()) if airborne.any() else math.nan
+    stuck_at_end = bool(trapped[-1].any())
+    assembled = np.asarray((err <= ASSEMBLED_TOLERANCE_M).all(axis=1), dtype=bool)
+    late = np.asarray(t >= (t[-1] - COMPLETION_WINDOW_S), dtype=bool)
+    return SafetyFigures(
+        filter_active_s=float(flags(tr.safety_active).any(axis=1).sum() * dt),
+        infeasible_s=float(flags(tr.infeasible).any(axis=1).sum() * dt),
+        stuck_s=float(trapped.any(axis=1).sum() * dt),
+        stuck_at_end=stuck_at_end,
+        completed=bool(assembled[late].any()) and not stuck_at_end,
+        final_slot_error_m=float(err[-1].max()),
+        max_tracker_error_m=tracker,
     )

@@ -22,6 +22,7 @@ quaternions `q_wxyz` body FLU to world ENU:
 | rotor_radps | [T, N, 4] | (in process only, else absent) |
 | leader_pos_enu_m, leader_vel_enu_mps | [T, 3] | |
 | avoiding, prohibited_vehicle, prohibited_obstacle | [T, N] bool | formation flags |
+| safety_active, trapped, infeasible | [T, N] bool | the safety filter's flags (absent in older files) |
 | dist_true_mps2, dist_hat_mps2 | [T, N, 3] | disturbance and its estimate (NaN: none) |
 | obstacle_pos_enu_m, obstacle_yaw_rad | [T, M, 3], [T, M] | poses |
 | obstacle_names, obstacle_K_vertices_m, obstacle_K_faces | [M], [V, 3], [F, 3] | meshes (body frame) |
@@ -59,6 +60,7 @@ class ObstacleMesh:
 
 _FLAGS = ("avoiding", "prohibited_vehicle", "prohibited_obstacle")
 _OPTIONAL = ("agent_pos_enu_m", "rotor_radps")
+_SAFETY_FLAGS = ("safety_active", "trapped", "infeasible")
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,6 +85,12 @@ class Trajectory:
     safety_distance_m: float = SAFETY_DISTANCE_M
     agent_pos_enu_m: np.ndarray | None = None
     rotor_radps: np.ndarray | None = None
+    safety_active: np.ndarray | None = None
+    """[T, N] bool: the safety filter changed the command (None: not recorded)."""
+    trapped: np.ndarray | None = None
+    """[T, N] bool: in a concave trap, flying the way out."""
+    infeasible: np.ndarray | None = None
+    """[T, N] bool: no command met every safety constraint."""
 
     @property
     def n_samples(self) -> int:
@@ -158,6 +166,9 @@ class Trajectory:
             formation_switch_times_s=np.asarray(scn.schedule.switch_times_s(), dtype=float),
             agent_pos_enu_m=None if agent_pos_enu_m is None else arr(agent_pos_enu_m, (n_t, n, 3)),
             rotor_radps=None if rotor_radps is None else arr(rotor_radps, (n_t, n, 4)),
+            safety_active=(f & FormAvd.SAFETY_FILTER).astype(bool),
+            trapped=(f & FormAvd.TRAPPED).astype(bool),
+            infeasible=(f & FormAvd.INFEASIBLE).astype(bool),
         )
 
     # --- the npz file ----------------------------------------------------------------
@@ -248,6 +259,7 @@ class Trajectory:
             for key in _OPTIONAL
             if key in data
         }
+        optional.update({key: vec(key, (), False) for key in _SAFETY_FLAGS if key in data})
         return cls(
             t=t,
             vehicle_ids=ids,

@@ -216,3 +216,14 @@ fleet = Choice(
 )
 new_file = Choice("file", _path, ("k.key", "dir/k.key"), ("", " "))
 report_file = Choice("report file", _path, ("report.md", "out/report.md"), ("", " "))
+
+
+def _on_off(text: str) -> bool:
+    if text not in ("on", "off"):
+        raise ValueError(f"the safety filter is on or off, not {text!r}")
+    return text == "on"
+
+
+safety_switch = Choice("safety filter", _on_off, ("on", "off"), ("", "yes", "1", "maybe"))
+world_count = Number("world count", 1, 100_000, True)
+worker_count = Number("worker count", 1, 1024, True)

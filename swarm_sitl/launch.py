@@ -121,6 +121,7 @@ def launch(
     link_args: list[str] | None = None,
     link_seed: int = 0,
     api_unsigned_loopback: bool = False,
+    safety: bool = True,
 ) -> int:
     """web_args: the ground station's web flags (--web-host, --web-port, --no-web,
     --keep-open), passed on as they are. signing_key_file: --signing-key for
@@ -144,6 +145,7 @@ def launch(
     if link_args:
         vehicle_args += link_args
     gcs_argv = [*cli_command(), "gcs", str(scn.source), "--method", method, "--out", str(out)]
+    gcs_argv += ["--safety", "on" if safety else "off"]
     gcs_argv += [*common, *(web_args or [])]
     run = _Run(scn, plan, clock, speed, out, signing_key_file)
     with Supervisor() as sup, install_signal_handlers(sup):

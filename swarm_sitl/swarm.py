@@ -53,6 +53,8 @@ class SwarmSim:
 
     scenario: Scenario
     method: str = "proposed"
+    safety: bool = True
+    """The safety filter onboard every vehicle (off: the paper's law exactly)."""
     tick: int = 0
     states: list[OnboardState] = field(default_factory=list)
     infos: list[TickInfo] = field(default_factory=list)
@@ -60,7 +62,7 @@ class SwarmSim:
     ap_params: AutopilotParams = field(default_factory=AutopilotParams)
 
     def __post_init__(self) -> None:
-        self.cfg = onboard_config(self.scenario, self.method)
+        self.cfg = onboard_config(self.scenario, self.method, self.safety)
         if not self.states:
             self.states = initial_onboard_states(self.scenario)
         if not self.autopilots:
@@ -87,6 +89,7 @@ class SwarmSim:
         offsets = scn.schedule.offsets_at(t)
         agents = [s.agent for s in self.states]
         positions = [a.pos_enu_m for a in agents]
+        velocities = [a.vel_enu_mps for a in agents]
         new_states, new_aps, infos = [], [], []
         for i, st in enumerate(self.states):
             inputs = FormationInputs(
@@ -95,6 +98,7 @@ class SwarmSim:
                 scn.topology.leader_weights[i],
                 [(w, agents[j], offsets[j]) for j, w in self._neigh[i]],
                 positions[:i] + positions[i + 1 :],
+                velocities[:i] + velocities[i + 1 :],
             )
             nxt, ap, info = vehicle_tick(
                 st, self.autopilots[i], t, inputs, scn.obstacles, self.cfg, self.ap_params
@@ -119,6 +123,8 @@ class Recording:
     agent: list[list[Vec3]] = field(default_factory=list)
     flags: list[list[int]] = field(default_factory=list)
     dist_hat: list[list[Vec3]] = field(default_factory=list)
+    trap_reasons: dict[int, str] = field(default_factory=dict)
+    """Vehicle index -> the last reason given for a trap without a full path."""
 
     def sample(self, sim: SwarmSim, infos: list[TickInfo] | None) -> None:
         self.t.append(sim.t_s)
@@ -131,6 +137,9 @@ class Recording:
             [form_avd(i) for i in infos] if infos else [0] * len(sim.states)
         )
         self.dist_hat.append([s.vehicle.position.dist_hat_mps2 for s in sim.states])
+        for k, info in enumerate(infos or ()):
+            if info.trap_reason:
+                self.trap_reasons[k] = info.trap_reason
 
     def trajectory(self, scn: Scenario) -> Trajectory:
         return Trajectory.build(
@@ -153,9 +162,10 @@ def simulate(
     duration_s: float | None = None,
     record_hz: float = 50.0,
     progress: Callable[[float], None] | None = None,
+    safety: bool = True,
 ) -> Recording:
     """Run the scenario from its initial state; sample every 1/record_hz seconds."""
-    sim = SwarmSim(scn, method)
+    sim = SwarmSim(scn, method, safety)
     rates = scn.vehicle.rates
     every = round(rates.control_hz / record_hz)
     if every < 1 or not math.isclose(every * record_hz, rates.control_hz):
@@ -175,6 +185,10 @@ def simulate(
                     any(p[i].avoiding for p in pending),
                     any(p[i].prohibited_vehicle for p in pending),
                     any(p[i].prohibited_obstacle for p in pending),
+                    any(p[i].safety_active for p in pending),
+                    any(p[i].infeasible for p in pending),
+                    any(p[i].trapped for p in pending),
+                    next((p[i].trap_reason for p in reversed(pending) if p[i].trap_reason), ""),
                 )
                 for i in range(len(sim.states))
             ]

@@ -27,6 +27,7 @@ from vehicle_sim.core.params import AttitudeGains, PositionGains, Rates, Vehicle
 from vehicle_sim.core.rotation import Vec3
 from vehicle_sim.core.vehicle import Disturbance
 from vehicle_sim.formation.law import PROFILES, FormationGains, Zone
+from vehicle_sim.formation.safety import SafetyParams
 from vehicle_sim.formation.topology import Topology, TopologyError
 from world.leader import FormationPhase, FormationSchedule, LeaderTrajectory
 from world.obstacles import Obstacle, ObstacleMotion, obstacle_from_trimesh
@@ -153,6 +154,7 @@ class ScenarioSpec(_Struct):
     """Tracking error counts from first assembly, or from here if that is later."""
     paper_results: dict[str, dict[str, float]] = {}
     """The paper's Table 2/3 figures for this scenario, keyed by method."""
+    safety: dict[str, float] = {}  # the filter's tuning (numbers: on/off is --safety)
     home: Triple | None = None
     """The fleet's geodetic origin (lat deg, lon deg, alt m); default the plan's
     plannedHomePosition, else protocol.frames.Home()."""
@@ -183,6 +185,7 @@ class Scenario:
     home: Home = field(default_factory=Home)
     """The geodetic origin of the fleet's ENU frame (`swarm-sitl launch` gives
     it to every vehicle as --home)."""
+    safety: SafetyParams = field(default_factory=SafetyParams)  # the [safety] table
 
     @property
     def n_vehicles(self) -> int:
@@ -318,6 +321,7 @@ def _build(spec: ScenarioSpec, path: Path, with_obstacles: bool = True) -> Scena
         dict(spec.paper_results),
         spec.tracking_start_s,
         home,
+        _override(SafetyParams(), spec.safety, path, "safety"),
     )
 
 

@@ -48,6 +48,7 @@ from gcs.web.scene import (
 from protocol import frames
 from protocol.faults import InputFaults
 from protocol.mavlink import decode_px4_custom_mode, mavlink2, mode_name
+from protocol.named_values import FORM_AVD_NAME, FormAvd
 from world.scenario import SAFETY_DISTANCE_M, Scenario
 
 if TYPE_CHECKING:
@@ -59,6 +60,8 @@ PANEL_PERIOD_S = 0.25
 PLOT_PERIOD_S = 0.5
 IDLE_PERIOD_S = 1.0  # scene refresh with no browser connected
 HISTORY_PERIOD_S = 0.25  # of mission time
+TRAPPED_HOLD_S = 0.5
+"""A trapped flag counts this long after its sample [s of mission time]."""
 
 
 def scene_for(server: viser.ViserServer, scn: Scenario, n: int | None = None) -> FleetScene:
@@ -129,6 +132,8 @@ class WebView:
         self.sample_t_s = np.full(n, nan)
         self.battery_pct = np.full(n, -1, dtype=np.int64)
         self.battery_v = np.full(n, nan)
+        self.trapped_t_s = np.full(n, -math.inf)
+        """Mission time of each vehicle's last FORM_AVD with its trapped bit set."""
         self.trail = TrailBuffer(n)
         self.history = PlotHistory(n)
         self._next_round = self._next_panel = self._next_plot = -math.inf
@@ -164,10 +169,20 @@ class WebView:
             self.battery_pct[i] = msg.battery_remaining
             if msg.voltage_battery != 0xFFFF:
                 self.battery_v[i] = msg.voltage_battery / 1000.0
+        elif kind == "NAMED_VALUE_INT" and _mav_name(msg.name) == FORM_AVD_NAME:
+            if int(msg.value) & FormAvd.TRAPPED:
+                self.trapped_t_s[i] = (
+                    msg.time_boot_ms / 1000.0 if self.lockstep else self.mission_time_s()
+                )
         elif kind == "BATTERY_STATUS":
             self.battery_pct[i] = msg.battery_remaining
             if msg.voltages[0] != 0xFFFF:
                 self.battery_v[i] = msg.voltages[0] / 1000.0
+
+    def trapped_now(self, t_s: float) -> np.ndarray:
+        """(N,) bool: flagged trapped within the last TRAPPED_HOLD_S (the flag
+        comes with the 25 Hz samples that have one set)."""
+        return np.asarray(t_s - self.trapped_t_s <= TRAPPED_HOLD_S)
 
     def mission_time_s(self) -> float:
         st = self.station
@@ -243,6 +258,7 @@ class WebView:
         alert = alert_levels(
             nearest, clearance, SAFETY_DISTANCE_M, self.contact_m, self.obstacle_prohibited_m
         )
+        alert[(alert == 0) & self.trapped_now(t)] = 3  # violet: held in a concave trap
         err = self._tracking_error_m(scn, pos)
         self.trail.add(t, pos)
         frame = SceneFrame(
@@ -301,6 +317,8 @@ class WebView:
             if pct >= 0 and math.isfinite(self.battery_v[i]):
                 batt += f" {self.battery_v[i]:.2f} V"
             mode = mode_name(*decode_px4_custom_mode(link.custom_mode))
+            if self.trapped_now(t)[i]:
+                mode += " · TRAPPED"
             rows.append(
                 FleetRow(
                     vid, link.armed, mode, batt, f"{'ok' if ok else 'LOST'} {age:.1f} s", ok, err[i]
@@ -345,3 +363,10 @@ def start_web(
     note = "" if web.server.get_port() == port else f" (port {port} was busy)"
     log(f"gcs: web view at {web.url}{note} ({time.perf_counter() - t0:.1f} s to start)")
     return web
+
+
+def _mav_name(raw: Any) -> str:
+    """A MAVLink name field as text (bytes or str, NUL padding dropped)."""
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return str(raw).rstrip("\x00")
