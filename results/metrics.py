@@ -38,7 +38,8 @@ The safety filter's (all 0 / False when it is off):
 - final_slot_error_m: the largest distance to its slot at the last sample.
 - max_tracker_error_m: the largest distance between a rigid body and the
   reference agent it tracks, once above 0.5 m (in-process runs only: the agent
-  is not in the telemetry). The filter keeps the agent out of the zones; its
+  is not in the telemetry, so a ground-station run's metrics.json leaves the
+  key out). The filter keeps the agent out of the zones; its
   margins must cover this for the body to stay out as well.
 """
 
@@ -158,13 +159,16 @@ class Metrics:
     stuck_at_end: bool = False
     completed: bool = False
     final_slot_error_m: float = math.nan
-    max_tracker_error_m: float = math.nan
+    max_tracker_error_m: float | None = None
 
     def as_dict(self) -> dict[str, float | int | bool | list[str]]:
-        """The figures by name, as metrics.json holds them."""
+        """The figures by name, as metrics.json holds them; a figure this kind
+        of run cannot measure (None) is left out rather than written as null."""
         out: dict[str, float | int | bool | list[str]] = {}
         for f in fields(self):
             value = getattr(self, f.name)
+            if value is None:
+                continue
             out[f.name] = list(value) if isinstance(value, tuple) else value
         return out
 
@@ -228,7 +232,7 @@ class SafetyFigures(NamedTuple):
     stuck_at_end: bool
     completed: bool
     final_slot_error_m: float
-    max_tracker_error_m: float
+    max_tracker_error_m: float | None
 
 
 def safety_metrics(tr: Trajectory, err: np.ndarray, dt: float) -> SafetyFigures:
@@ -239,7 +243,7 @@ def safety_metrics(tr: Trajectory, err: np.ndarray, dt: float) -> SafetyFigures:
         return np.zeros(err.shape, dtype=bool) if value is None else np.asarray(value, bool)
 
     trapped = flags(tr.trapped)
-    tracker = math.nan
+    tracker: float | None = None  # not measurable without the agent
     if tr.agent_pos_enu_m is not None:
         gap = np.linalg.norm(tr.pos_enu_m - tr.agent_pos_enu_m, axis=2)
         airborne = tr.pos_enu_m[:, :, 2] > 0.5  # take-off's lag left out

@@ -94,4 +94,20 @@ def test_metrics_are_typed_and_keep_their_names(short_run: tuple) -> None:
     d = metrics.as_dict()
     assert d["sim_time_s"] == pytest.approx(1.0)
     assert isinstance(d["obstacles_interacted"], list)
-    assert list(d) == [f for f in Metrics.__dataclass_fields__]
+    measured = [f for f in Metrics.__dataclass_fields__ if getattr(metrics, f) is not None]
+    assert list(d) == measured and "sim_time_s" in measured
+
+
+def test_a_figure_the_run_cannot_measure_is_left_out_not_null(
+    tmp_path: Path, short_run: tuple
+) -> None:
+    """A ground station's run has no reference agents in its telemetry: the
+    tracker error is not measured, so metrics.json must not carry a null for it
+    (a null there reads as a run spoiled by bad input, issue 14)."""
+    _, traj = short_run
+    arrays = traj.arrays()
+    del arrays["agent_pos_enu_m"]
+    np.savez(tmp_path / "gcs.npz", **arrays)
+    d = compute_metrics(Trajectory.load(tmp_path / "gcs.npz")).as_dict()
+    assert "max_tracker_error_m" not in d
+    assert all(v is not None for v in d.values())
