@@ -247,7 +247,7 @@ def safety_metrics(tr: Trajectory, err: np.ndarray, dt: float) -> SafetyFigures:
     if tr.agent_pos_enu_m is not None:
         gap = np.linalg.norm(tr.pos_enu_m - tr.agent_pos_enu_m, axis=2)
         airborne = tr.pos_enu_m[:, :, 2] > 0.5  # take-off's lag left out
-        tracker = float(gap[airborne].max()) if airborne.any() else math.nan
+        tracker = float(gap[airborne].max()) if airborne.any() else None
     stuck_at_end = bool(trapped[-1].any())
     assembled = np.asarray((err <= ASSEMBLED_TOLERANCE_M).all(axis=1), dtype=bool)
     late = np.asarray(t >= (t[-1] - COMPLETION_WINDOW_S), dtype=bool)
