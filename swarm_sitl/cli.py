@@ -197,7 +197,7 @@ def _cmd_vehicle(args: argparse.Namespace) -> int:
     from protocol.impair import Impairment
     from protocol.ports import PortPlan
     from swarm_sitl.port_check import bound_checked, vehicle_ports
-    from vehicle_sim.node.process import run_vehicle_cli
+    from vehicle_sim.node.cli import run_vehicle_cli
 
     key = _signing_key(args)
     impairment = (

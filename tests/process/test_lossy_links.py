@@ -109,13 +109,17 @@ def test_the_formation_flies_paper_dynamic_at_20_percent_loss(tmp_path: Path) ->
         zenoh_dropped, zenoh_received = int(found[1]), int(found[2])
         assert 0.15 < zenoh_dropped / zenoh_received < 0.25  # the loss was applied
         drops.append(f"v{vid} zenoh {found[1]}/{found[2]} gcs link {found[3]}/{found[4]}")
+    def fig(key: str) -> str:  # null in metrics.json: not finite (never assembled, ...)
+        return "n/a" if m[key] is None else f"{m[key]:.3f}"
+
     print(
-        f"20 % loss, 20 ms delay: assembled at {m['assembled_time_s']:.2f} s, "
-        f"min separation {m['min_separation_m']:.3f} m, min obstacle clearance "
-        f"{m['min_obstacle_clearance_m']:.3f} m, max tracking error "
-        f"{m['max_tracking_error_m']:.3f} m, collisions {m['collisions']}, obstacles met "
+        f"20 % loss, 20 ms delay: assembled at {fig('assembled_time_s')} s, "
+        f"min separation {fig('min_separation_m')} m, min obstacle clearance "
+        f"{fig('min_obstacle_clearance_m')} m, max tracking error "
+        f"{fig('max_tracking_error_m')} m, collisions {m['collisions']}, obstacles met "
         f"{m['obstacles_interacted']}; dropped {drops}"
     )
+    assert m["assembled_time_s"] is not None, m
     assert math.isfinite(m["assembled_time_s"])
     assert m["collisions"] == 0 and m["min_obstacle_clearance_m"] > 0.0
     assert len(m["obstacles_interacted"]) == n_obstacles  # every obstacle met, and avoided

@@ -56,7 +56,6 @@ MAX_LINES = 500
 NOT_YET_SPLIT = {
     "gcs/station.py",
     "swarm_sitl/cli.py",
-    "vehicle_sim/node/process.py",
 }
 """Files over MAX_LINES that wait for their split by role (issue 15); the list
 may only shrink."""

@@ -48,7 +48,7 @@ class MavServices:
         p = self.proc
         if kind in mission_protocol.MESSAGES:
             for out in self.missions.handle(msg, index, p.clock()):
-                p.links[out.link].send(out.msg)
+                p.links[out.link].link.send(out.msg)
             self._apply()
         elif kind == "PING":
             reply = services.ping_reply(msg, (p.vid, 1))
@@ -87,7 +87,7 @@ class MavServices:
     def poll(self) -> None:
         """Re-requests and cancellations of a timed-out upload."""
         for out in self.missions.poll(self.proc.clock()):
-            self.proc.links[out.link].send(out.msg)
+            self.proc.links[out.link].link.send(out.msg)
         self._apply()
 
     def _apply(self) -> None:
@@ -119,19 +119,19 @@ class MavServices:
         if ap.mission.reached:
             for seq in ap.mission.reached:
                 msg = m.MAVLink_mission_item_reached_message(seq)
-                for link in p.links:
-                    link.send(msg)
+                for ls in p.links:
+                    ls.link.send(msg)
             ap = p.ap = ap._replace(mission=ap.mission._replace(reached=()))  # sent once
         self.missions.current_seq = ap.mission.seq
         said = services.mission_current_key(ap, self.missions.ids)
         if said != self._said:
             self._said = said
-            for once in p.pending_once:
-                once.add("MISSION_CURRENT")
+            for ls in p.links:
+                ls.pending_once.add("MISSION_CURRENT")
         if ap.mode != self._mode:
             self._mode = ap.mode
-            for once in p.pending_once:
-                once.add("CURRENT_MODE")
+            for ls in p.links:
+                ls.pending_once.add("CURRENT_MODE")
 
     def build(self, name: str, index: int) -> list[Any]:
         """The service messages of telemetry.SERVICE_MESSAGES (AVAILABLE_MODES: several)."""
