@@ -56,6 +56,7 @@ from protocol.payload_checks import (
     _vector,
     _vid,
 )
+from protocol.run_modes import METHODS
 
 
 class _Payload(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True, tag=True):
@@ -357,7 +358,7 @@ class Proximity(_Payload, frozen=True, kw_only=True):
             raise PayloadError("fields", f"{n}.velocities must name the vehicles of positions")
 
 
-SCENARIO_METHODS: Final = ("proposed", "apf")
+SCENARIO_METHODS: Final = METHODS
 MAX_SCENARIO_TEXT: Final = 60 * 1024
 
 

@@ -224,36 +224,20 @@ class Trajectory:
                 return np.full((n_t, n, *trailing), fill)
             arr = np.asarray(data[key], dtype=type(fill) if isinstance(fill, bool) else float)
             if arr.shape != (n_t, n, *trailing):
-                raise TrajectoryError(f"{key} must have shape {(n_t, n, *trailing)}, got {arr.shape}")
+                raise TrajectoryError(
+                    f"{key} must have shape {(n_t, n, *trailing)}, got {arr.shape}"
+                )
             return arr
 
         leader = np.asarray(data["leader_pos_enu_m"], dtype=float)
         if leader.shape != (n_t, 3):
-            raise TrajectoryError(f"leader_pos_enu_m must have shape {(n_t, 3)}, got {leader.shape}")
+            raise TrajectoryError(
+                f"leader_pos_enu_m must have shape {(n_t, 3)}, got {leader.shape}"
+            )
         ids = np.asarray(data.get("vehicle_ids", np.arange(1, n + 1)), dtype=np.int64).reshape(-1)
         if ids.shape != (n,):
             raise TrajectoryError(f"vehicle_ids must have shape {(n,)}, got {ids.shape}")
-        names = [str(x) for x in np.asarray(data.get("obstacle_names", ()), dtype=str).reshape(-1)]
-        m = len(names)
-        opos = np.asarray(data.get("obstacle_pos_enu_m", np.zeros((n_t, m, 3))), dtype=float)
-        oyaw = np.asarray(data.get("obstacle_yaw_rad", np.zeros((n_t, m))), dtype=float)
-        if opos.shape != (n_t, m, 3) or oyaw.shape != (n_t, m):
-            raise TrajectoryError(
-                f"obstacle pose arrays must be [T, M={m}, 3] and [T, M], "
-                f"got {opos.shape} and {oyaw.shape}"
-            )
-        obstacles = []
-        for k, name in enumerate(names):
-            vk, fk = f"obstacle_{k}_vertices_m", f"obstacle_{k}_faces"
-            if vk not in data or fk not in data:
-                raise TrajectoryError(f"obstacle {name!r} has no {vk} / {fk}")
-            obstacles.append(
-                ObstacleMesh(
-                    name,
-                    np.asarray(data[vk], dtype=float).reshape(-1, 3),
-                    np.asarray(data[fk], dtype=np.int64).reshape(-1, 3),
-                )
-            )
+        opos, oyaw, obstacles = _obstacles_from(data, n_t)
         optional = {
             key: vec(key, (3,) if key == "agent_pos_enu_m" else (4,))
             for key in _OPTIONAL
@@ -297,3 +281,32 @@ class Trajectory:
             if isinstance(value, np.ndarray) and per_sample and len(value) == len(self.t):
                 changes[f.name] = value[keep]
         return replace(self, **changes)
+
+
+def _obstacles_from(
+    data: Mapping[str, Any], n_t: int
+) -> tuple[np.ndarray, np.ndarray, list[ObstacleMesh]]:
+    """The obstacle poses [T, M, 3], yaws [T, M] and meshes of a trajectory.npz
+    (empty for a run without obstacles), checked."""
+    names = [str(x) for x in np.asarray(data.get("obstacle_names", ()), dtype=str).reshape(-1)]
+    m = len(names)
+    opos = np.asarray(data.get("obstacle_pos_enu_m", np.zeros((n_t, m, 3))), dtype=float)
+    oyaw = np.asarray(data.get("obstacle_yaw_rad", np.zeros((n_t, m))), dtype=float)
+    if opos.shape != (n_t, m, 3) or oyaw.shape != (n_t, m):
+        raise TrajectoryError(
+            f"obstacle pose arrays must be [T, M={m}, 3] and [T, M], "
+            f"got {opos.shape} and {oyaw.shape}"
+        )
+    obstacles = []
+    for k, name in enumerate(names):
+        vk, fk = f"obstacle_{k}_vertices_m", f"obstacle_{k}_faces"
+        if vk not in data or fk not in data:
+            raise TrajectoryError(f"obstacle {name!r} has no {vk} / {fk}")
+        obstacles.append(
+            ObstacleMesh(
+                name,
+                np.asarray(data[vk], dtype=float).reshape(-1, 3),
+                np.asarray(data[fk], dtype=np.int64).reshape(-1, 3),
+            )
+        )
+    return opos, oyaw, obstacles

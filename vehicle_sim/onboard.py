@@ -15,6 +15,7 @@ from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, NamedTuple
 
 from protocol.named_values import FormAvd
+from protocol.run_modes import METHODS
 from vehicle_sim.autopilot import guards
 from vehicle_sim.autopilot import modes as autopilot
 from vehicle_sim.autopilot.modes import AutopilotParams, AutopilotState, Mode
@@ -50,9 +51,6 @@ from world.paths import in_sight, plan_path
 if TYPE_CHECKING:
     from world.scenario import Scenario
 
-METHODS = ("proposed", "apf")
-"""The obstacle-avoidance methods: the paper's (nearest surface point, bounded
-repulsion) and the APF baseline."""
 
 
 @dataclass(frozen=True)

@@ -284,99 +284,124 @@ class FleetScene:
         sc.add_grid(
             "/ground", 200.0, 200.0, plane="xy", cell_size=1.0, section_size=5.0, infinite_grid=True
         )
-        verts, faces = quadrotor_mesh()
-        zero = np.zeros((n_vehicles, 3), dtype=np.float32)
-        ident = np.tile(np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32), (n_vehicles, 1))
-        self.vehicles = sc.add_batched_meshes_simple(
-            "/fleet/vehicles",
-            verts,
-            faces,
-            batched_wxyzs=ident,
-            batched_positions=zero,
-            batched_scales=np.zeros(n_vehicles, dtype=np.float32),
-            batched_colors=self.colours,
-            lod="off",
-        )
-        self._shown_colours = self.colours.copy()
-        self._shown_scales = np.zeros(n_vehicles, dtype=np.float32)
-        k = trail_points
-        self.trails = sc.add_line_segments(
-            "/fleet/trails",
-            np.zeros((n_vehicles * (k - 1), 2, 3), dtype=np.float32),
-            _trail_colours(self.colours, k),
-            thickness=2.0,
-            thickness_units="screen",
-        )
-        self.leader = sc.add_icosphere("/fleet/leader", 0.12, LEADER_RGB, subdivisions=2)
-        self.slots = sc.add_point_cloud(
-            "/fleet/slots", zero, SLOT_RGB, point_size=0.05, point_shape="circle"
-        )
-        n_links = max(len(self.edges) + len(self.leader_links), 1)
-        link_rgb = np.zeros((n_links, 2, 3), dtype=np.uint8)
-        link_rgb[:, 0] = (170, 200, 255)  # sender end light, receiver end dark
-        link_rgb[:, 1] = (20, 60, 160)
-        link_rgb[len(self.edges) : len(self.edges) + len(self.leader_links), 0] = LEADER_RGB
-        self.graph = sc.add_line_segments(
-            "/fleet/graph",
-            np.zeros((n_links, 2, 3), dtype=np.float32),
-            link_rgb,
-            thickness=2.5,
-            thickness_units="screen",
-        )
+        self._add_fleet(sc, trail_points)
+        self.graph = self._add_graph(sc)
         self.zone_nodes: list[Any] = []  # mesh handles of both kinds
-        self.vehicle_zones: list[viser.BatchedMeshHandle] = []
-        if vehicle_zone_m is not None:
-            for label, r, rgb, alpha in (
-                ("prohibited", vehicle_zone_m[0], (230, 60, 60), 0.18),
-                ("avoidance", vehicle_zone_m[1], (240, 200, 40), 0.08),
-            ):
-                sv, sf = sphere_mesh(r)
-                zh = sc.add_batched_meshes_simple(
-                    f"/fleet/zones/{label}",
-                    sv,
-                    sf,
-                    batched_wxyzs=ident,
-                    batched_positions=zero,
-                    batched_colors=rgb,
-                    opacity=alpha,
-                    cast_shadow=False,
-                    receive_shadow=False,
-                    lod="off",
-                )
-                self.vehicle_zones.append(zh)
-                self.zone_nodes.append(zh)
-        self.obstacle_nodes = []
-        for ob in self.obstacles:
-            h = sc.add_mesh_simple(
-                f"/obstacles/{ob.name}",
-                ob.vertices_m.astype(np.float32),
-                ob.faces.astype(np.uint32),
-                color=OBSTACLE_RGB,
-                flat_shading=True,
-            )
-            self.obstacle_nodes.append(h)
-            if obstacle_zone_m is not None:
-                for label, r, rgb, alpha in (
-                    ("prohibited", obstacle_zone_m[0], (230, 60, 60), 0.15),
-                    ("avoidance", obstacle_zone_m[1], (240, 200, 40), 0.07),
-                ):
-                    z = sc.add_mesh_simple(
-                        f"/obstacles/{ob.name}/{label}",
-                        offset_mesh(ob.vertices_m, ob.faces, r),
-                        ob.faces.astype(np.uint32),
-                        color=rgb,
-                        opacity=alpha,
-                        side="double",
-                        cast_shadow=False,
-                        receive_shadow=False,
-                    )
-                    self.zone_nodes.append(z)
+        self.vehicle_zones = self._add_vehicle_zones(sc, vehicle_zone_m)
+        self.obstacle_nodes = self._add_obstacles(sc, obstacle_zone_m)
         self.set_zones_visible(False)
         self._obstacles_placed = False
         self.follow = True
         """Keep every browser's camera centred on the leader (orbit and zoom kept)."""
         self.camera_offset_m = np.array([-6.0, -8.0, 7.0])
         self._placed_clients: set[int] = set()
+
+    # --- the scene's nodes, added once ---------------------------------------
+    def _add_fleet(self, sc: Any, trail_points: int) -> None:
+        """The vehicles (one batched mesh), their trails, the leader and the slots."""
+        n = self.n
+        verts, faces = quadrotor_mesh()
+        self._zero = np.zeros((n, 3), dtype=np.float32)
+        self._ident = np.tile(np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32), (n, 1))
+        self.vehicles = sc.add_batched_meshes_simple(
+            "/fleet/vehicles",
+            verts,
+            faces,
+            batched_wxyzs=self._ident,
+            batched_positions=self._zero,
+            batched_scales=np.zeros(n, dtype=np.float32),
+            batched_colors=self.colours,
+            lod="off",
+        )
+        self._shown_colours = self.colours.copy()
+        self._shown_scales = np.zeros(n, dtype=np.float32)
+        k = trail_points
+        self.trails = sc.add_line_segments(
+            "/fleet/trails",
+            np.zeros((n * (k - 1), 2, 3), dtype=np.float32),
+            _trail_colours(self.colours, k),
+            thickness=2.0,
+            thickness_units="screen",
+        )
+        self.leader = sc.add_icosphere("/fleet/leader", 0.12, LEADER_RGB, subdivisions=2)
+        self.slots = sc.add_point_cloud(
+            "/fleet/slots", self._zero, SLOT_RGB, point_size=0.05, point_shape="circle"
+        )
+
+    def _add_graph(self, sc: Any) -> Any:
+        """The communication graph: one segment per link, light at the sender."""
+        n_links = max(len(self.edges) + len(self.leader_links), 1)
+        link_rgb = np.zeros((n_links, 2, 3), dtype=np.uint8)
+        link_rgb[:, 0] = (170, 200, 255)  # sender end light, receiver end dark
+        link_rgb[:, 1] = (20, 60, 160)
+        link_rgb[len(self.edges) : len(self.edges) + len(self.leader_links), 0] = LEADER_RGB
+        return sc.add_line_segments(
+            "/fleet/graph",
+            np.zeros((n_links, 2, 3), dtype=np.float32),
+            link_rgb,
+            thickness=2.5,
+            thickness_units="screen",
+        )
+
+    def _add_vehicle_zones(
+        self, sc: Any, zone_m: tuple[float, float] | None
+    ) -> list[viser.BatchedMeshHandle]:
+        """A prohibited and an avoidance sphere around every vehicle."""
+        zones: list[viser.BatchedMeshHandle] = []
+        if zone_m is None:
+            return zones
+        for label, r, rgb, alpha in (
+            ("prohibited", zone_m[0], (230, 60, 60), 0.18),
+            ("avoidance", zone_m[1], (240, 200, 40), 0.08),
+        ):
+            sv, sf = sphere_mesh(r)
+            zh = sc.add_batched_meshes_simple(
+                f"/fleet/zones/{label}",
+                sv,
+                sf,
+                batched_wxyzs=self._ident,
+                batched_positions=self._zero,
+                batched_colors=rgb,
+                opacity=alpha,
+                cast_shadow=False,
+                receive_shadow=False,
+                lod="off",
+            )
+            zones.append(zh)
+            self.zone_nodes.append(zh)
+        return zones
+
+    def _add_obstacles(self, sc: Any, zone_m: tuple[float, float] | None) -> list[Any]:
+        """Each obstacle's mesh and, with zone_m, its offset prohibited and avoidance shells."""
+        nodes = []
+        for ob in self.obstacles:
+            nodes.append(
+                sc.add_mesh_simple(
+                    f"/obstacles/{ob.name}",
+                    ob.vertices_m.astype(np.float32),
+                    ob.faces.astype(np.uint32),
+                    color=OBSTACLE_RGB,
+                    flat_shading=True,
+                )
+            )
+            if zone_m is None:
+                continue
+            for label, r, rgb, alpha in (
+                ("prohibited", zone_m[0], (230, 60, 60), 0.15),
+                ("avoidance", zone_m[1], (240, 200, 40), 0.07),
+            ):
+                z = sc.add_mesh_simple(
+                    f"/obstacles/{ob.name}/{label}",
+                    offset_mesh(ob.vertices_m, ob.faces, r),
+                    ob.faces.astype(np.uint32),
+                    color=rgb,
+                    opacity=alpha,
+                    side="double",
+                    cast_shadow=False,
+                    receive_shadow=False,
+                )
+                self.zone_nodes.append(z)
+        return nodes
 
     def centre_camera(self, target_enu_m: np.ndarray) -> None:
         """Point new browsers at target; with `follow`, move the open ones along."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.lines import Line2D
@@ -32,37 +33,9 @@ def _plot_view_3d(run: _Run, path: Path, title: str) -> Path:
     ax = fig.add_subplot(projection="3d")
     colours = _vehicle_colours(run.n_vehicles)
     idx = _stride_indices(len(run.t_s), MAX_POINTS_PER_SERIES)
-    handles: list[object] = []
     points: list[np.ndarray] = [run.pos_enu_m[idx].reshape(-1, 3), run.leader_pos_enu_m[idx]]
 
-    for k, obs in enumerate(run.obstacles):
-        if len(obs.faces) == 0:
-            continue
-        colour = _OBSTACLE_COLOURS[k % len(_OBSTACLE_COLOURS)]
-        i_near = _closest_approach_index(run, obs)
-        verts = obs.vertices_enu_m(i_near)
-        faces = obs.faces
-        if len(faces) > MAX_FACES_3D_PER_OBSTACLE:
-            faces = faces[:: math.ceil(len(faces) / MAX_FACES_3D_PER_OBSTACLE)]
-        ax.add_collection3d(
-            Poly3DCollection(
-                verts[faces], facecolor=colour, edgecolor="0.3", linewidths=0.2, alpha=0.55
-            )
-        )
-        points.append(verts)
-        if obs.moving:
-            points.append(obs.pos_enu_m[idx])
-        label = obs.name + (f" (t = {run.t_s[i_near]:.1f} s)" if obs.moving else "")
-        handles.append(Patch(facecolor=colour, edgecolor="0.3", label=label))
-        if obs.moving:
-            ax.plot(
-                obs.pos_enu_m[idx, 0],
-                obs.pos_enu_m[idx, 1],
-                obs.pos_enu_m[idx, 2],
-                color="0.35",
-                lw=0.8,
-                ls=":",
-            )
+    handles: list[object] = _draw_obstacles(ax, run, idx, points)
 
     ax.plot(
         run.leader_pos_enu_m[idx, 0],
@@ -93,8 +66,54 @@ def _plot_view_3d(run: _Run, path: Path, title: str) -> Path:
         Line2D([], [], color="0.5", marker="^", ls="none", markeredgecolor="k", label="start")
     )
 
-    # Equal-ish aspect: true scale, except that no axis is squashed below 1/5 of the
-    # longest (a 60 m straight run would otherwise flatten y and z into a line).
+    _fit_axes(ax, points)
+    ax.view_init(elev=28.0, azim=-65.0)
+    ax.set_xlabel("x east (m)", labelpad=10)
+    ax.set_ylabel("y north (m)", labelpad=8)
+    ax.set_zlabel("z up (m)", labelpad=6)
+    ax.set_title(_full_title(title, "3D view (ENU)"))
+    _outside_legend(fig, handles)
+    return _save(fig, path)
+
+
+def _draw_obstacles(ax: Any, run: _Run, idx: np.ndarray, points: list[np.ndarray]) -> list[object]:
+    """Each obstacle at the vehicles' closest approach (moving ones also their
+    centre track); adds what the axes must show to points, returns legend handles."""
+    handles: list[object] = []
+    for k, obs in enumerate(run.obstacles):
+        if len(obs.faces) == 0:
+            continue
+        colour = _OBSTACLE_COLOURS[k % len(_OBSTACLE_COLOURS)]
+        i_near = _closest_approach_index(run, obs)
+        verts = obs.vertices_enu_m(i_near)
+        faces = obs.faces
+        if len(faces) > MAX_FACES_3D_PER_OBSTACLE:
+            faces = faces[:: math.ceil(len(faces) / MAX_FACES_3D_PER_OBSTACLE)]
+        ax.add_collection3d(
+            Poly3DCollection(
+                verts[faces], facecolor=colour, edgecolor="0.3", linewidths=0.2, alpha=0.55
+            )
+        )
+        points.append(verts)
+        if obs.moving:
+            points.append(obs.pos_enu_m[idx])
+        label = obs.name + (f" (t = {run.t_s[i_near]:.1f} s)" if obs.moving else "")
+        handles.append(Patch(facecolor=colour, edgecolor="0.3", label=label))
+        if obs.moving:
+            ax.plot(
+                obs.pos_enu_m[idx, 0],
+                obs.pos_enu_m[idx, 1],
+                obs.pos_enu_m[idx, 2],
+                color="0.35",
+                lw=0.8,
+                ls=":",
+            )
+    return handles
+
+
+def _fit_axes(ax: Any, points: list[np.ndarray]) -> None:
+    """Equal-ish aspect: true scale, except that no axis is squashed below 1/3 of
+    the longest (a 60 m straight run would otherwise flatten y and z into a line)."""
     allp = np.concatenate([p for p in points if len(p)], axis=0)
     lo, hi = allp.min(axis=0), allp.max(axis=0)
     span = np.maximum(hi - lo, 1e-3)
@@ -105,12 +124,3 @@ def _plot_view_3d(run: _Run, path: Path, title: str) -> Path:
     ax.set_ylim(lo[1], hi[1])
     ax.set_zlim(lo[2], hi[2])
     ax.set_box_aspect(tuple(np.maximum(span, span.max() / 3.0)), zoom=1.15)
-    ax.view_init(elev=28.0, azim=-65.0)
-    ax.set_xlabel("x east (m)", labelpad=10)
-    ax.set_ylabel("y north (m)", labelpad=8)
-    ax.set_zlabel("z up (m)", labelpad=6)
-    ax.set_title(_full_title(title, "3D view (ENU)"))
-    _outside_legend(fig, handles)
-    return _save(fig, path)
-
-

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import time
 from pathlib import Path
+from typing import Any
 
 from rich.console import Console
 from rich.table import Table
@@ -17,21 +18,49 @@ from swarm_sitl.bench.web import bench_web
 from swarm_sitl.launch import cli_command
 from swarm_sitl.swarm import simulate
 from world.fleets import fleet_scenario_text
-from world.scenario import load_scenario
+from world.scenario import Scenario, load_scenario
 
 
 def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str, object]:
     """Lockstep paper-dynamic with real processes beside the in-process run,
     then real-time launches of growing fleets and the largest that holds real
     time (RTF >= 0.99 and no vehicle clock more than 50 ms behind)."""
-    import json
-    import subprocess
-    import tempfile
-
     con = console or Console()
     con.print(f"[bold]swarm-sitl bench sitl[/] on {machine_description()}")
     scn = load_scenario("paper-dynamic")
     duration = 20.0 if quick else scn.duration_s
+    in_process_s, launch_s, metrics = _bench_lockstep(scn, duration, con)
+    phases = metrics.get("phase_wall_s", {})
+    sizes = (4, 16) if quick else (4, 8, 16, 24, 32)
+    runs = 1 if quick else 3
+    rows = bench_realtime_scaling(sizes, 10.0 if quick else 15.0, con, runs=runs)
+    best = largest_holding(rows)
+    _print_largest(best, rows, con)
+    web = bench_web(32, 100 if quick else 200, console=con)
+    con.print(
+        "Targets (issue 3): lockstep >= 5x real time with 4 vehicles; >= 32 vehicles in real time; "
+        "the web view updating 32 vehicles at >= 20 Hz without slowing the simulation."
+    )
+    return {
+        "in_process_s": in_process_s,
+        "lockstep_loop_s": metrics["wall_time_s"],
+        "lockstep_mission_s": phases.get("mission", math.nan),
+        "launch_s": launch_s,
+        "realtime": rows,
+        "largest_realtime": best["vehicles"] if best is not None else 0,
+        "web": web,
+    }
+
+
+def _bench_lockstep(
+    scn: Scenario, duration: float, con: Console
+) -> tuple[float, float, dict[str, Any]]:
+    """paper-dynamic in one process, then as a lockstep launch of real
+    processes; prints the table, returns (in-process s, launch s, its metrics)."""
+    import json
+    import subprocess
+    import tempfile
+
     t0 = time.perf_counter()
     simulate(scn, "proposed", duration_s=duration)
     in_process_s = time.perf_counter() - t0
@@ -73,10 +102,13 @@ def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str,
         f"{duration / launch_s:.1f}",
     )
     con.print(table)
-    sizes = (4, 16) if quick else (4, 8, 16, 24, 32)
-    runs = 1 if quick else 3
-    rows = bench_realtime_scaling(sizes, 10.0 if quick else 15.0, con, runs=runs)
-    best = largest_holding(rows)
+    return in_process_s, launch_s, metrics
+
+
+def _print_largest(
+    best: dict[str, float] | None, rows: list[dict[str, float]], con: Console
+) -> None:
+    """The largest fleet that held real time, with the figures of its worst holding run."""
     if best is None:
         con.print("Largest swarm that holds real time: none of the sizes tried.")
     else:
@@ -89,20 +121,31 @@ def bench_sitl(quick: bool = False, console: Console | None = None) -> dict[str,
             f"({best['mission_cpu_per_vehicle_pct']:.1f} % during the mission), leader latency "
             f"p50 {best['p50_ms']:.1f} ms / p99 {best['p99_ms']:.1f} ms."
         )
-    web = bench_web(32, 100 if quick else 200, console=con)
-    con.print(
-        "Targets (issue 3): lockstep >= 5x real time with 4 vehicles; >= 32 vehicles in real time; "
-        "the web view updating 32 vehicles at >= 20 Hz without slowing the simulation."
+
+
+def _report_run(
+    n: int, row: dict[str, float], run_no: int, runs: int, table: Table, con: Console
+) -> None:
+    """One real-time launch: its table row and its line."""
+    table.add_row(
+        str(n),
+        f"{row['rtf']:.3f}",
+        f"{row['lag_ms']:.0f}",
+        f"{row['p50_ms']:.1f}",
+        f"{row['p99_ms']:.1f}",
+        f"{row['cpu_per_vehicle_pct']:.1f}",
+        f"{row['mission_cpu_per_vehicle_pct']:.1f}",
+        f"{row['host_idle_pct']:.0f}",
+        "stall" if row["host_stall"] else "yes" if row["holds"] else "no",
     )
-    return {
-        "in_process_s": in_process_s,
-        "lockstep_loop_s": metrics["wall_time_s"],
-        "lockstep_mission_s": phases.get("mission", math.nan),
-        "launch_s": launch_s,
-        "realtime": rows,
-        "largest_realtime": best["vehicles"] if best is not None else 0,
-        "web": web,
-    }
+    con.print(
+        f"{n} vehicles{f' (run {run_no})' if runs > 1 else ''}: "
+        f"RTF {row['rtf']:.3f}, worst lag {row['lag_ms']:.0f} ms, "
+        f"CPU/vehicle {row['cpu_per_vehicle_pct']:.1f} % "
+        f"(mission {row['mission_cpu_per_vehicle_pct']:.1f} %); an idle 100 Hz "
+        f"sleep loop beside it woke up to {row['probe_late_ms']:.0f} ms late"
+        + (" (the host stalled: not counted)" if row["host_stall"] else "")
+    )
 
 
 def _counted(rows: list[dict[str, float]]) -> list[dict[str, float]]:
@@ -317,25 +360,7 @@ def bench_realtime_scaling(
                 con.print(f"{n} vehicles: the launch failed ({failure})")
                 table.add_row(str(n), "-", "-", "-", "-", "-", "-", "-", "failed")
                 continue
-            table.add_row(
-                str(n),
-                f"{row['rtf']:.3f}",
-                f"{row['lag_ms']:.0f}",
-                f"{row['p50_ms']:.1f}",
-                f"{row['p99_ms']:.1f}",
-                f"{row['cpu_per_vehicle_pct']:.1f}",
-                f"{row['mission_cpu_per_vehicle_pct']:.1f}",
-                f"{row['host_idle_pct']:.0f}",
-                "stall" if row["host_stall"] else "yes" if row["holds"] else "no",
-            )
-            con.print(
-                f"{n} vehicles{f' (run {len(size_rows)})' if runs > 1 else ''}: "
-                f"RTF {row['rtf']:.3f}, worst lag {row['lag_ms']:.0f} ms, "
-                f"CPU/vehicle {row['cpu_per_vehicle_pct']:.1f} % "
-                f"(mission {row['mission_cpu_per_vehicle_pct']:.1f} %); an idle 100 Hz "
-                f"sleep loop beside it woke up to {row['probe_late_ms']:.0f} ms late"
-                + (" (the host stalled: not counted)" if row["host_stall"] else "")
-            )
+            _report_run(n, row, len(size_rows), runs, table, con)
         for row in size_rows:
             row["size_holds"] = float(bool(verdict))
         if runs > 1:
@@ -360,5 +385,3 @@ def bench_realtime_scaling(
         )
     )
     return rows
-
-

@@ -53,12 +53,15 @@ PURE = (
 )
 IMPURE = {"socket", "zenoh", "threading", "select", "subprocess", "asyncio", "viser", "time", "datetime"}
 MAX_LINES = 500
-NOT_YET_SPLIT = {
-    "gcs/station.py",
-    "swarm_sitl/cli.py",
+MAX_FUNCTION_LINES = 80
+LONG_FUNCTIONS_ALLOWED = {
+    "vehicle_sim/core/control.py:attitude_control",
+    "world/paths.py:_search",
 }
-"""Files over MAX_LINES that wait for their split by role (issue 15); the list
-may only shrink."""
+"""Functions over MAX_FUNCTION_LINES: attitude_control is one straight run of the
+paper's backstepping equations in the compiled core (split, it reads worse and
+mypyc inlines nothing across calls); _search is the path planner's one loop.
+The set may only shrink."""
 OURS = {"protocol", "vehicle_sim", "world", "results", "gcs", "swarm_sitl"}
 
 
@@ -153,6 +156,17 @@ def test_no_source_file_is_over_500_lines() -> None:
         f"{p.relative_to(ROOT)}: {n}"
         for _, p in _modules()
         if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_LINES
-        and str(p.relative_to(ROOT)) not in NOT_YET_SPLIT
     ]
     assert not long, f"files over {MAX_LINES} lines: {long}"
+
+
+def test_no_function_is_over_80_lines() -> None:
+    long = []
+    for _, path in _modules():
+        rel = str(path.relative_to(ROOT))
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = (node.end_lineno or node.lineno) - node.lineno + 1
+                if n > MAX_FUNCTION_LINES and f"{rel}:{node.name}" not in LONG_FUNCTIONS_ALLOWED:
+                    long.append(f"{rel}:{node.name} ({n} lines)")
+    assert not long, f"functions over {MAX_FUNCTION_LINES} lines: {long}"

@@ -61,6 +61,28 @@ def run_vehicle_cli(
             raise
         print(f"vehicle {vid}: cannot start: {exc}", flush=True)
         return 1
+    _print_start(vid, plan, fleet, clock_mode, signing_key, impairment, api_accepts_unsigned)
+    try:
+        if clock_mode == "lockstep":
+            run_lockstep(proc, lambda: stop["flag"])
+        else:
+            run_realtime(proc, speed, lambda: stop["flag"])
+    finally:
+        proc.close()
+        _print_stop(proc, signing_key, api_accepts_unsigned)
+    return 0
+
+
+def _print_start(
+    vid: int,
+    plan: PortPlan,
+    fleet: str | None,
+    clock_mode: str,
+    signing_key: bytes | None,
+    impairment: Impairment | None,
+    api_accepts_unsigned: bool,
+) -> None:
+    """The start lines: where each link sends, signing, impaired reception."""
     api_host, api = plan.vehicle_api_remote(vid)
     gcs_host, gcs_port = plan.vehicle_gcs_remote(vid)
     print(  # where each link sends: --api-host and --gcs-host, not --host
@@ -83,29 +105,28 @@ def run_vehicle_cli(
             f"delay {impairment.delay_s * 1000.0:g} ms, seed {impairment.seed}",
             flush=True,
         )
-    try:
-        if clock_mode == "lockstep":
-            run_lockstep(proc, lambda: stop["flag"])
-        else:
-            run_realtime(proc, speed, lambda: stop["flag"])
-    finally:
-        proc.close()
-        rejected = dict(proc.fleet_link.inbox.rejected) if proc.fleet_link else {}
-        print(
-            f"vehicle {vid}: stopped at t = {proc.t_s:.2f} s (worst clock lag "
-            f"{proc.max_lag_s * 1000.0:.0f} ms at t = {proc.max_lag_at_s:.2f} s); "
-            f"rejected payloads {rejected}; ignored MAVLink for "
-            f"other systems {proc.ignored_other_target}; dropped input {proc.faults.as_dict()}"
-            + (f"; signing rejections {proc.signing_rejections()}" if signing_key else "")
-            + (
-                f"; unsigned accepted on the API link {proc.links[0].link.unsigned_accepted}"
-                if signing_key and api_accepts_unsigned
-                else ""
-            )
-            + _impairment_summary(proc.impairments),
-            flush=True,
+
+
+def _print_stop(
+    proc: VehicleProcess, signing_key: bytes | None, api_accepts_unsigned: bool
+) -> None:
+    """The stop line: the clock's worst lag and every input refused or dropped."""
+    vid = proc.vid
+    rejected = dict(proc.fleet_link.inbox.rejected) if proc.fleet_link else {}
+    print(
+        f"vehicle {vid}: stopped at t = {proc.t_s:.2f} s (worst clock lag "
+        f"{proc.max_lag_s * 1000.0:.0f} ms at t = {proc.max_lag_at_s:.2f} s); "
+        f"rejected payloads {rejected}; ignored MAVLink for "
+        f"other systems {proc.ignored_other_target}; dropped input {proc.faults.as_dict()}"
+        + (f"; signing rejections {proc.signing_rejections()}" if signing_key else "")
+        + (
+            f"; unsigned accepted on the API link {proc.links[0].link.unsigned_accepted}"
+            if signing_key and api_accepts_unsigned
+            else ""
         )
-    return 0
+        + _impairment_summary(proc.impairments),
+        flush=True,
+    )
 
 
 def _impairment_summary(impairments: list[Impairment | None]) -> str:
