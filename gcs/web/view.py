@@ -91,12 +91,31 @@ def scene_for(server: viser.ViserServer, scn: Scenario, n: int | None = None) ->
 
 
 class WebView:
-    def __init__(
-        self,
+    """The browser view of one ground station: its scene, live panel and the
+    commands typed into it. `WebView.open` starts the viser server; the
+    constructor takes one already running."""
+
+    @classmethod
+    def open(
+        cls,
         station: GroundStation,
         *,
         host: str = "127.0.0.1",
         port: int = 8080,
+        lockstep: bool = False,
+        log: Callable[[str], None] = print,
+    ) -> WebView:
+        """Start a viser server on host:port (the next free port if it is taken)."""
+        with contextlib.redirect_stdout(io.StringIO()):  # viser's banner: we print one line
+            server = viser.ViserServer(host=host, port=port, verbose=False, label="swarm-sitl")
+        return cls(station, server, host=host, lockstep=lockstep, log=log)
+
+    def __init__(
+        self,
+        station: GroundStation,
+        server: viser.ViserServer,
+        *,
+        host: str = "127.0.0.1",
         lockstep: bool = False,
         log: Callable[[str], None] = print,
     ) -> None:
@@ -107,8 +126,7 @@ class WebView:
         self.log = log
         self.dt_s = scn.vehicle.rates.control_dt_s
         self.host = host
-        with contextlib.redirect_stdout(io.StringIO()):  # viser's banner: we print one line
-            self.server = viser.ViserServer(host=host, port=port, verbose=False, label="swarm-sitl")
+        self.server = server
         self.server.gui.configure_theme(control_width="large")
         self.scene = scene_for(self.server, scn)
         self.scene.centre_camera(np.asarray(scn.leader.at(0.0).pos_enu_m))
@@ -358,7 +376,7 @@ def start_web(
 ) -> WebView:
     """Start the view, hook it into the station and print where it is."""
     t0 = time.perf_counter()
-    web = WebView(station, host=host, port=port, lockstep=lockstep, log=log)
+    web = WebView.open(station, host=host, port=port, lockstep=lockstep, log=log)
     station.web = web
     note = "" if web.server.get_port() == port else f" (port {port} was busy)"
     log(f"gcs: web view at {web.url}{note} ({time.perf_counter() - t0:.1f} s to start)")

@@ -67,7 +67,7 @@ def _station_with_view(n_vehicles: int, folder: Path) -> tuple[Any, Any, Any]:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         web_port = s.getsockname()[1]
-    web = WebView(gs, port=web_port, lockstep=False)
+    web = WebView.open(gs, port=web_port, lockstep=False)
     gs.web = web
     return gs, web, scn
 
