@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING, Any
 
-from protocol.run_modes import CLOCKS, DEFAULT_CLOCK, DEFAULT_METHOD, METHODS
+from protocol.run_modes import DEFAULT_CLOCK, DEFAULT_METHOD
 from swarm_sitl import cli_types as ct
 from swarm_sitl.cli_types import InputError
 
@@ -36,12 +36,18 @@ CLOCK_HELP = (
 
 
 def add_method_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD)
+    p.add_argument("--method", type=ct.method, metavar="{proposed,apf}", default=DEFAULT_METHOD)
 
 
 def add_clock_args(p: argparse.ArgumentParser, help_text: str | None = CLOCK_HELP) -> None:
     """--clock and --speed (the real-time factor)."""
-    p.add_argument("--clock", choices=CLOCKS, default=DEFAULT_CLOCK, help=help_text)
+    p.add_argument(
+        "--clock",
+        type=ct.clock,
+        metavar="{realtime,lockstep}",
+        default=DEFAULT_CLOCK,
+        help=help_text,
+    )
     p.add_argument("--speed", type=ct.speed, default=1.0, help="real-time factor (realtime clock)")
 
 

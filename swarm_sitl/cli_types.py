@@ -30,12 +30,14 @@ import ipaddress
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from enum import StrEnum
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from protocol import keys
 from protocol.mavlink import VEHICLE_SYSID_MAX, VEHICLE_SYSID_MIN
 from protocol.ports import offset_range
+from protocol.run_modes import CLOCKS, METHODS, Clock, Method
 
 MAX_DURATION_S = 7 * 86400.0
 START_LIMIT_M = 100_000.0
@@ -227,3 +229,22 @@ def _on_off(text: str) -> bool:
 safety_switch = Choice("safety filter", _on_off, ("on", "off"), ("", "yes", "1", "maybe"))
 world_count = Number("world count", 1, 100_000, True)
 worker_count = Number("worker count", 1, 1024, True)
+
+
+E = TypeVar("E", bound=StrEnum)
+
+
+def _member(kind: type[E]) -> Callable[[str], E]:
+    """The member of the StrEnum `kind` spelled `text`; ValueError names the choices."""
+
+    def parse(text: str) -> E:
+        try:
+            return kind(text)
+        except ValueError:
+            raise ValueError(f"{text!r}: choose from {', '.join(kind)}") from None
+
+    return parse
+
+
+method = Choice("method", _member(Method), METHODS, ("", "no-such-choice", "nan", "APF"))
+clock = Choice("clock", _member(Clock), CLOCKS, ("", "no-such-choice", "nan", "lock"))
