@@ -8,7 +8,7 @@ sent from a client's own system id and from spoofed ones; mixed with random
 bytes, truncated frames and frames with a flipped bit. The seeds are printed
 so a failure can be replayed:
 
-    python -m pytest tests/process/test_fuzz.py -s
+    python -m pytest tests/process/test_fuzz.py -s -n 0
 
 prints the figures quoted in the README's failure table.
 
