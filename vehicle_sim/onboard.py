@@ -19,6 +19,7 @@ from protocol.run_modes import METHODS
 from vehicle_sim.autopilot import guards
 from vehicle_sim.autopilot import modes as autopilot
 from vehicle_sim.autopilot.modes import AutopilotParams, AutopilotState, Mode
+from vehicle_sim.core.barriers import SafetyParams, obstacle_reach_m, pair_reach_m, safe_accel
 from vehicle_sim.core.control import Reference
 from vehicle_sim.core.params import VehicleParams
 from vehicle_sim.core.rotation import Vec3
@@ -31,7 +32,6 @@ from vehicle_sim.formation.law import (
     formation_accel,
     step_agent,
 )
-from vehicle_sim.formation.safety import SafetyParams, obstacle_reach_m, pair_reach_m, safe_accel
 from vehicle_sim.formation.trap import (
     ESCAPE_SPEED_MPS,
     EXIT_ERROR_M,

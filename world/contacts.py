@@ -22,9 +22,9 @@ import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
+from vehicle_sim.core.barriers import SurfacePoint
 from vehicle_sim.core.rotation import Vec3
 from vehicle_sim.formation.law import ObstacleContact
-from vehicle_sim.formation.safety import SurfacePoint
 from world.obstacles import Obstacle
 
 PROBE_TRIES = 3

@@ -23,11 +23,11 @@ import numpy as np
 import trimesh
 
 from protocol.frames import Home
+from vehicle_sim.core.barriers import SafetyParams
 from vehicle_sim.core.params import AttitudeGains, PositionGains, Rates, VehicleParams
 from vehicle_sim.core.rotation import Vec3
 from vehicle_sim.core.vehicle import Disturbance
 from vehicle_sim.formation.law import PROFILES, FormationGains, Zone
-from vehicle_sim.formation.safety import SafetyParams
 from vehicle_sim.formation.topology import Topology, TopologyError
 from world.leader import FormationPhase, FormationSchedule, LeaderTrajectory
 from world.obstacles import Obstacle, ObstacleMotion, obstacle_from_trimesh

@@ -12,9 +12,7 @@ import pytest
 from hypothesis import assume, given, settings
 from scipy.optimize import minimize
 
-from vehicle_sim.core.qp import project
-from vehicle_sim.formation.law import AgentState, step_agent
-from vehicle_sim.formation.safety import (
+from vehicle_sim.core.barriers import (
     SafetyParams,
     SurfacePoint,
     obstacle_reach_m,
@@ -22,6 +20,8 @@ from vehicle_sim.formation.safety import (
     pair_reach_m,
     safe_accel,
 )
+from vehicle_sim.core.qp import project
+from vehicle_sim.formation.law import AgentState, step_agent
 from world import shapes
 from world.contacts import sense, surface_points
 from world.obstacles import Obstacle, ObstacleMotion

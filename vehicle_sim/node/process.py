@@ -49,11 +49,11 @@ from vehicle_sim.autopilot import modes as ap_mod
 from vehicle_sim.autopilot.param_server import ParamServer
 from vehicle_sim.autopilot.params import AutopilotParams
 from vehicle_sim.core import battery
+from vehicle_sim.core.barriers import SafetyParams
 from vehicle_sim.core.dynamics import landed_state
 from vehicle_sim.core.params import VehicleParams
 from vehicle_sim.core.vehicle import initial_vehicle_state
 from vehicle_sim.formation.law import AgentState, LeaderState
-from vehicle_sim.formation.safety import SafetyParams
 from vehicle_sim.node import mav_services, mavlink_side
 from vehicle_sim.node.fleet_link import FleetLink
 from vehicle_sim.node.links import API, GCS, LinkState

@@ -1,5 +1,7 @@
 """Safety filter: the formation law's acceleration, changed as little as possible so
 that the agent never enters a prohibited zone (pure; one QP per vehicle per tick).
+In the flight core, so that `pip install .` compiles it with the rest: it runs
+for every vehicle and control tick.
 
 The agent is a double integrator p' = v, v' = u with |u| <= accel_max (the
 formation law's limits). For every obstacle surface point q within reach, with
