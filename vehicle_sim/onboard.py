@@ -38,6 +38,7 @@ from vehicle_sim.formation.trap import (
     LOOKAHEAD_M,
     NOT_TRAPPED,
     PREDICT_S,
+    REPLAN_MIN_S,
     REPLAN_S,
     TrapState,
     carrot,
@@ -283,14 +284,15 @@ def _escape_plan(
     cfg: OnboardConfig,
 ) -> TrapState:
     """Leave the trap when the slot is near; every REPLAN_S (or when the path is
-    used up) fly straight at the slot if it is in sight (an empty path), else
+    used up, but not within REPLAN_MIN_S of the last plan) fly straight at the slot if it is in sight (an empty path), else
     plan the path out to where the slot will be when the vehicle could be there
     (at ESCAPE_SPEED_MPS, at most PREDICT_S ahead). Out only near the slot:
     released earlier, the law's consensus pulls it back into the same cup."""
     if math.dist(pos, slot) < EXIT_ERROR_M:
         return NOT_TRAPPED
     used_up = len(trap.path_enu_m) == 1
-    if t_s - trap.planned_t_s < REPLAN_S and not used_up:
+    since_s = t_s - trap.planned_t_s
+    if since_s < REPLAN_MIN_S or (since_s < REPLAN_S and not used_up):
         return trap
     clearance = _clearance(cfg)
     if in_sight(obstacles, t_s, pos, slot, clearance + 0.2):

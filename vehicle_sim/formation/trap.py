@@ -39,6 +39,12 @@ EXIT_ERROR_M = 0.6
 """Closer than this to the slot: out of the trap [m]."""
 REPLAN_S = 3.0
 """An escape path is planned again after this long [s] (the slot moves)."""
+REPLAN_MIN_S = 0.5
+"""...and never sooner than this, also when the path is used up [s]: a search
+that cannot reach the slot leads to the reachable cell nearest it, which may be
+where the vehicle already is, and planning again every tick then cost 0.3 s of
+CPU per vehicle and tick (a sweep world with 12 vehicles trapped at once ran
+for over 25 minutes)."""
 ESCAPE_SPEED_MPS = 3.0
 """Speed along the escape path."""
 PREDICT_S = 8.0
