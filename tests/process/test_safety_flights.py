@@ -11,30 +11,14 @@ from pathlib import Path
 import hypothesis.strategies as st
 import pytest
 from hypothesis import HealthCheck, given, settings
+from world_cases import SMALL, load_world
 
 from results.metrics import compute_metrics
 from results.writer import metric_params
 from swarm_sitl.swarm import simulate
-from swarm_sitl.sweep import write_world
 from world import shapes
-from world.generate import Distribution, generate_world
+from world.generate import generate_world
 from world.scenario import load_scenario
-
-SMALL = Distribution(
-    vehicles=(2, 4),
-    obstacles=(1, 2),
-    leader_speed_mps=(0.6, 0.7),
-    lead_in_s=2.0,
-    settle_s=3.0,
-    max_duration_s=22.0,
-)
-"""Worlds of the sweep's kinds, small and short enough for the unit tier."""
-
-
-def _load(world, folder: Path):
-    return load_scenario(str(write_world(world, folder)))
-
-
 
 
 @settings(
@@ -44,7 +28,7 @@ def _load(world, folder: Path):
 def test_with_the_filter_no_generated_world_sees_a_collision_or_a_zone_entry(tmp_path, seed):
     """The safety claim on worlds that start safe (world.generate): zero contacts
     and zero prohibited-zone entries, whatever the world."""
-    scn = _load(generate_world(seed, 0, SMALL), tmp_path / str(seed))
+    scn = load_world(generate_world(seed, 0, SMALL), tmp_path / str(seed))
     traj = simulate(scn, "proposed", safety=True).trajectory(scn)
     m = compute_metrics(traj, metric_params(scn))
     assert m.collisions == 0

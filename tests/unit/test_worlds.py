@@ -4,32 +4,16 @@ flights of generated worlds and of the U-cup are tests/process/test_safety_fligh
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import hypothesis.strategies as st
 import numpy as np
 from hypothesis import HealthCheck, given, settings
+from world_cases import load_world
 
-from swarm_sitl.sweep import write_world
 from world import shapes
-from world.generate import Distribution, generate_world
+from world.generate import generate_world
 from world.obstacles import Obstacle, ObstacleMotion
 from world.paths import PathParams, in_sight, plan_path
-from world.scenario import load_scenario
-
-SMALL = Distribution(
-    vehicles=(2, 4),
-    obstacles=(1, 2),
-    leader_speed_mps=(0.6, 0.7),
-    lead_in_s=2.0,
-    settle_s=3.0,
-    max_duration_s=22.0,
-)
-"""Worlds of the sweep's kinds, small and short enough for the unit tier."""
-
-
-def _load(world, folder: Path):
-    return load_scenario(str(write_world(world, folder)))
 
 
 @settings(
@@ -39,7 +23,7 @@ def _load(world, folder: Path):
 def test_generated_worlds_load_start_safe_and_end_reachable(tmp_path, seed, index):
     world = generate_world(seed, index)
     assert generate_world(seed, index).toml_text == world.toml_text  # deterministic
-    scn = _load(world, tmp_path / f"{seed}-{index}")
+    scn = load_world(world, tmp_path / f"{seed}-{index}")
     assert 3 <= scn.n_vehicles <= 12
     assert 1 <= len(scn.obstacles) <= 8
     assert scn.duration_s <= 60.0
