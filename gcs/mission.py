@@ -201,7 +201,12 @@ def tick(gs: GroundStation, k: int) -> None:
         for v in gs.active()
         if k in gs.states.get(v, {})
     )
-    tick = payloads.ClockTick(tick=k, t_s=t_k, leader=gs._leader_payload(t_k), agents=agents)
+    trapped = tuple(
+        v for v in gs.active() if k in gs.states.get(v, {}) and gs.states[v][k].trapped
+    )
+    tick = payloads.ClockTick(
+        tick=k, t_s=t_k, leader=gs._leader_payload(t_k), agents=agents, trapped=trapped
+    )
     gs.bus.put("tick", tick)
     # the telemetry of the previous tick is parsed while the vehicles step
     # this one, then the wait blocks on zenoh alone (one wake-up per state,

@@ -15,7 +15,7 @@ import numpy as np
 
 from protocol.keys import VID_MAX, VID_MIN, check_obstacle_name
 
-SCHEMA_VERSION: Final = 1
+SCHEMA_VERSION: Final = 2
 QUAT_NORM_TOLERANCE: Final = 1e-3
 MODE_NAME_MAX: Final = 32
 INT_MAX: Final = 2**63 - 1  # counters fit a signed 64-bit int in every language
@@ -116,6 +116,10 @@ def _vid(where: str, x: object) -> int:
     return i
 
 
+def _vids(where: str, v: object) -> tuple[int, ...]:
+    return tuple(_vid(f"{where}[{k}]", x) for k, x in enumerate(_sequence(where, v)))
+
+
 def _flag(where: str, x: object) -> bool:
     if not isinstance(x, bool | np.bool_):
         raise PayloadError("fields", f"{where} must be a bool, got {type(x).__name__}")
@@ -155,3 +159,52 @@ def _check_schema(name: str, schema: object) -> None:
         )
 
 
+def _unique(where: str, keys: list[Any]) -> set[Any]:
+    seen: set[Any] = set()
+    for key in keys:
+        if key in seen:
+            raise PayloadError("value", f"{where} names {key!r} twice")
+        seen.add(key)
+    return seen
+
+
+def _agents(where: str, v: object) -> tuple[tuple[int, Vec3, Vec3], ...]:
+    items = _sequence(where, v)
+    out = []
+    for k, item in enumerate(items):
+        if (
+            type(item) is tuple
+            and len(item) == 3
+            and _is_vid(item[0])
+            and _is_finite_vec3(item[1])
+            and _is_finite_vec3(item[2])
+        ):
+            out.append(item)
+            continue
+        row = _sequence(f"{where}[{k}]", item)
+        if len(row) != 3:
+            raise PayloadError("fields", f"{where}[{k}] must be (vid, position, velocity)")
+        out.append(
+            (
+                _vid(f"{where}[{k}].vid", row[0]),
+                _vec3(f"{where}[{k}].pos", row[1]),
+                _vec3(f"{where}[{k}].vel", row[2]),
+            )
+        )
+    _unique(where, [vid for vid, _, _ in out])
+    return tuple(out)
+
+
+def _positions(where: str, v: object) -> tuple[tuple[int, Vec3], ...]:
+    items = _sequence(where, v)
+    out = []
+    for k, item in enumerate(items):
+        if type(item) is tuple and len(item) == 2 and _is_vid(item[0]) and _is_finite_vec3(item[1]):
+            out.append(item)
+            continue
+        pair = _sequence(f"{where}[{k}]", item)
+        if len(pair) != 2:
+            raise PayloadError("fields", f"{where}[{k}] must be (vid, position)")
+        out.append((_vid(f"{where}[{k}].vid", pair[0]), _vec3(f"{where}[{k}].pos", pair[1])))
+    _unique(where, [vid for vid, _ in out])
+    return tuple(out)

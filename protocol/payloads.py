@@ -42,19 +42,21 @@ from protocol.payload_checks import (
     PayloadError,
     Quat,
     Vec3,
+    _agents,
     _check_schema,
     _count,
     _flag,
-    _is_finite_vec3,
-    _is_vid,
     _obstacle_name,
+    _positions,
     _real,
     _sequence,
     _set,
     _text,
+    _unique,
     _vec3,
     _vector,
     _vid,
+    _vids,
 )
 from protocol.run_modes import METHODS
 
@@ -106,6 +108,9 @@ class VehicleState(_Payload, frozen=True, kw_only=True):
     armed: bool
     landed: bool
     mode: str
+    trapped: bool = False
+    """In a concave trap, flying its escape path (vehicle_sim.formation.trap):
+    its neighbours' consensus takes it near its slot, so it drags no one."""
 
     def __post_init__(self) -> None:
         n = "VehicleState"
@@ -124,16 +129,8 @@ class VehicleState(_Payload, frozen=True, kw_only=True):
         _set(self, "q_wxyz", q)
         _set(self, "armed", _flag(f"{n}.armed", self.armed))
         _set(self, "landed", _flag(f"{n}.landed", self.landed))
+        _set(self, "trapped", _flag(f"{n}.trapped", self.trapped))
         _text(f"{n}.mode", self.mode, MODE_NAME_MAX)
-
-
-def _unique(where: str, keys: list[Any]) -> set[Any]:
-    seen: set[Any] = set()
-    for key in keys:
-        if key in seen:
-            raise PayloadError("value", f"{where} names {key!r} twice")
-        seen.add(key)
-    return seen
 
 
 class ObstacleMesh(_Payload, frozen=True, kw_only=True):
@@ -274,48 +271,6 @@ class ObstaclePoses(_Payload, frozen=True, kw_only=True):
         return ObstaclePoses(t_s=t_s, poses=tuple(p.extrapolate(dt_s) for p in self.poses))
 
 
-def _agents(where: str, v: object) -> tuple[tuple[int, Vec3, Vec3], ...]:
-    items = _sequence(where, v)
-    out = []
-    for k, item in enumerate(items):
-        if (
-            type(item) is tuple
-            and len(item) == 3
-            and _is_vid(item[0])
-            and _is_finite_vec3(item[1])
-            and _is_finite_vec3(item[2])
-        ):
-            out.append(item)
-            continue
-        row = _sequence(f"{where}[{k}]", item)
-        if len(row) != 3:
-            raise PayloadError("fields", f"{where}[{k}] must be (vid, position, velocity)")
-        out.append(
-            (
-                _vid(f"{where}[{k}].vid", row[0]),
-                _vec3(f"{where}[{k}].pos", row[1]),
-                _vec3(f"{where}[{k}].vel", row[2]),
-            )
-        )
-    _unique(where, [vid for vid, _, _ in out])
-    return tuple(out)
-
-
-def _positions(where: str, v: object) -> tuple[tuple[int, Vec3], ...]:
-    items = _sequence(where, v)
-    out = []
-    for k, item in enumerate(items):
-        if type(item) is tuple and len(item) == 2 and _is_vid(item[0]) and _is_finite_vec3(item[1]):
-            out.append(item)
-            continue
-        pair = _sequence(f"{where}[{k}]", item)
-        if len(pair) != 2:
-            raise PayloadError("fields", f"{where}[{k}] must be (vid, position)")
-        out.append((_vid(f"{where}[{k}].vid", pair[0]), _vec3(f"{where}[{k}].pos", pair[1])))
-    _unique(where, [vid for vid, _ in out])
-    return tuple(out)
-
-
 class ClockTick(_Payload, frozen=True, kw_only=True):
     """Lockstep: advance to tick `tick` (simulated time `t_s`); the leader there,
     and every vehicle's formation-agent (position, velocity) at `t_s`, relayed
@@ -329,6 +284,8 @@ class ClockTick(_Payload, frozen=True, kw_only=True):
     t_s: float
     leader: LeaderState
     agents: tuple[tuple[int, Vec3, Vec3], ...] = ()
+    trapped: tuple[int, ...] = ()
+    """The vehicles in a concave trap at `t_s` (VehicleState.trapped)."""
 
     def __post_init__(self) -> None:
         n = "ClockTick"
@@ -338,6 +295,7 @@ class ClockTick(_Payload, frozen=True, kw_only=True):
         if not isinstance(self.leader, LeaderState):
             raise PayloadError("fields", f"{n}.leader must be a LeaderState")
         _set(self, "agents", _agents(f"{n}.agents", self.agents))
+        _set(self, "trapped", _vids(f"{n}.trapped", self.trapped))
 
 
 class Proximity(_Payload, frozen=True, kw_only=True):

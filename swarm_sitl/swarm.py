@@ -99,6 +99,7 @@ class SwarmSim:
                 [(w, agents[j], offsets[j]) for j, w in self._neigh[i]],
                 positions[:i] + positions[i + 1 :],
                 velocities[:i] + velocities[i + 1 :],
+                [self.states[j].trap.trapped for j, _ in self._neigh[i]],
             )
             nxt, ap, info = vehicle_tick(
                 st, self.autopilots[i], t, inputs, scn.obstacles, self.cfg, self.ap_params

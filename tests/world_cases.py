@@ -16,7 +16,7 @@ SMALL = Distribution(
     leader_speed_mps=(0.6, 0.7),
     lead_in_s=2.0,
     settle_s=3.0,
-    max_duration_s=22.0,
+    obstacle_window_s=19.0,
 )
 """Worlds of the sweep's kinds, small and short enough for the unit tier."""
 

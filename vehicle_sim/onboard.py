@@ -41,6 +41,7 @@ from vehicle_sim.formation.trap import (
     REPLAN_MIN_S,
     REPLAN_S,
     TrapState,
+    bound_neighbours,
     carrot,
     escape_accel,
     update_hold,
@@ -144,11 +145,14 @@ def onboard_tick(
     obstacles: Sequence[Obstacle],
     cfg: OnboardConfig,
     others_vel_enu_mps: Sequence[Vec3] = (),
+    neighbours_trapped: Sequence[bool] = (),
 ) -> tuple[OnboardState, TickInfo]:
     """One control period of one vehicle, from t_s to t_s + dt.
 
     `others_vel_enu_mps`: the velocities of `others_pos_enu_m`, for the safety
-    filter's pair barriers (empty: taken as standing still)."""
+    filter's pair barriers (empty: taken as standing still).
+    `neighbours_trapped`: per neighbour, in a concave trap (with the filter on,
+    the consensus then takes it near its slot: trap.bound_neighbours)."""
     dt = cfg.vehicle.rates.control_dt_s
     g, sp = cfg.formation, cfg.safety
     pos, vel = st.agent
@@ -158,6 +162,8 @@ def onboard_tick(
         reach = obstacle_reach_m(
             speed + _fastest_surface_mps(obstacles), _clearance(cfg), g.accel_max_mps2, sp
         )
+        if any(neighbours_trapped):  # a trapped neighbour drags no one
+            neighbours = bound_neighbours(neighbours, leader, neighbours_trapped)
     sensed = _sense(obstacles, t_s, pos, cfg, reach)
     out = formation_accel(
         st.agent,
@@ -243,9 +249,11 @@ def _filtered(
         if trap.trapped and not trap.path_enu_m:  # the slot in sight: straight to it
             command = escape_accel(pos, vel, slot, leader.vel_enu_mps, g.accel_max_mps2)
         elif trap.trapped:
-            target, path = carrot(trap.path_enu_m, pos, LOOKAHEAD_M)
+            target, path, left_m = carrot(trap.path_enu_m, pos, LOOKAHEAD_M)
             trap = trap._replace(path_enu_m=path)
-            command = escape_accel(pos, vel, target, (0.0, 0.0, 0.0), g.accel_max_mps2)
+            command = escape_accel(
+                pos, vel, target, (0.0, 0.0, 0.0), g.accel_max_mps2, left_m
+            )
     surface = surface_points(sensed, t_s, pos, vel, command, reach_m, sp.probe_m, sp.brake_mps2)
     speed = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
     sep = g.vehicle_zone.prohibited_m + sp.vehicle_margin_m
@@ -317,6 +325,8 @@ class FormationInputs(NamedTuple):
     others_pos_enu_m: Sequence[Vec3]
     others_vel_enu_mps: Sequence[Vec3] = ()
     """Velocities of `others_pos_enu_m` (the safety filter's pair barriers)."""
+    neighbours_trapped: Sequence[bool] = ()
+    """Per entry of `neighbours`: that neighbour is in a concave trap (empty: none)."""
 
 
 def vehicle_tick(
@@ -359,6 +369,7 @@ def vehicle_tick(
             obstacles,
             cfg,
             inputs.others_vel_enu_mps,
+            inputs.neighbours_trapped,
         )
         return nxt, ap, info
     ref = autopilot.reference(ap, body, ap_params)

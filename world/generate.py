@@ -12,7 +12,8 @@ The distribution (`Distribution`, one world per seed):
 - The leader at 2 m flies straight, along a sine (amplitude 1 to 2 m), or turns
   on a circle of radius 15 to 30 m, at 0.4 to 0.7 m/s.
 - 1 to 8 obstacles placed along the leader's path from 10 s on, each at least 4 m
-  further on than the one before (fewer when the flight would pass 60 s):
+  further on than the one before (fewer when the formation would pass one
+  later than 50 s):
   walls wider than the formation across the path, U-shaped cups whose opening
   faces the formation, gates whose gap (1.6 m and up) is narrower than the
   formation, obstacles crossing the path at 0.15 to 0.5 m/s (boxes and the
@@ -30,7 +31,8 @@ Every world starts safe, and its end is reachable:
 - reachable end: in the last 8 s every slot is at least 1.5 m from every
   obstacle (a slot that ends inside a wall could never be reached: such a draw
   is dropped and the obstacle drawn again, at most 20 times);
-- the flight lasts until 15 s after the leader passes the last obstacle.
+- the flight lasts until 20 s after the formation has passed the last obstacle
+  (`settle_s`: time for a trapped vehicle to get out and rejoin its slot).
 """
 
 from __future__ import annotations
@@ -71,10 +73,16 @@ class Distribution:
     disturbance_probability: float = 0.5
     lead_in_s: float = 5.0
     """The safe start's window: no obstacle near a vehicle or slot this long [s]."""
-    settle_s: float = 10.0
+    settle_s: float = 20.0
     """The flight lasts this long after the leader and its formation's radius
-    have passed the last obstacle [s]."""
-    max_duration_s: float = 60.0
+    have passed the last obstacle [s]: a vehicle trapped by it needs 2 to 4 s to
+    be flagged, a few seconds to fly out at ESCAPE_SPEED_MPS and 5 s or so for
+    the law to bring it back within 0.1 m of its slot (with 10 s, 4 of 6
+    failing worlds looked at were on their way back, 0.2 to 1 m off, at the
+    end; 10 s more and all four completed)."""
+    obstacle_window_s: float = 50.0
+    """No obstacle is placed where the formation would pass it later than this
+    [s]: the flight lasts at most obstacle_window_s + settle_s."""
 
 
 class PlacedObstacle(NamedTuple):
@@ -336,11 +344,13 @@ def generate_world(
     span = max(t_last, first + 8.0 / speed)
     stations = [s if s >= 0.0 else rng.uniform(first, span) for s in stations]
     settle = dist.settle_s + radius / speed  # the whole formation past it, then settled
-    keep = [k for k in range(n_obstacles) if stations[k] + settle <= dist.max_duration_s]
+    # an obstacle is kept when the whole formation has passed it by obstacle_window_s
+    max_duration = dist.obstacle_window_s + dist.settle_s
+    keep = [k for k in range(n_obstacles) if stations[k] + settle <= max_duration]
     if not keep:
         keep = [0]
-        stations[0] = min(stations[0], dist.max_duration_s - settle)
-    duration = min(dist.max_duration_s, max(stations[k] for k in keep) + settle)
+        stations[0] = min(stations[0], max_duration - settle)
+    duration = min(max_duration, max(stations[k] for k in keep) + settle)
     phases: list[tuple[float, list[Vec3]]] = [(0.0, offs)]
     if rng.random() < dist.switch_probability:
         other = rng.choice([s for s in SHAPES if s != shape])

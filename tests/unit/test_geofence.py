@@ -421,17 +421,20 @@ def _hovering() -> Flight:
 
 
 @functools.cache
-def _braking_m(speed_mps: float) -> float:
-    """How far this vehicle travels after Hold at `speed_mps`, far from any fence: the
-    reference the fence cannot beat (PX4: the margin to keep is the stopping distance)."""
+def _braking_m(speed_mps: float, heading_rad: float = 0.0) -> float:
+    """How far this vehicle travels after Hold at `speed_mps` along `heading_rad`, far
+    from any fence: the reference the fence cannot beat (PX4: the margin to keep is
+    the stopping distance). Measured along the same heading: the stop is not quite
+    the same in every direction (the vehicle keeps its yaw)."""
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
     f = _hovering().copy()
-    stream = _offboard_velocity(f, (speed_mps, 0.0, 0.0))
+    stream = _offboard_velocity(f, (speed_mps * c, speed_mps * s, 0.0))
     f.run(6.0, stream)
-    x0 = f.pos[0]
+    x0, y0 = f.pos[0], f.pos[1]
     f.ap, _ = set_mode(f.ap, f.body, Mode.HOLD, f.t, f.p)
-    far = [x0]
-    f.run(4.0, lambda fl: far.append(fl.pos[0]))
-    return max(far) - x0
+    far = [0.0]
+    f.run(4.0, lambda fl: far.append(math.hypot(fl.pos[0] - x0, fl.pos[1] - y0)))
+    return max(far)
 
 
 def _outside_m(fence_pts, radius, pos) -> float:
@@ -460,9 +463,9 @@ def _outside_m(fence_pts, radius, pos) -> float:
     st.integers(3, 7),
 )
 def test_hold_return_land_stop_within_the_braking_distance(action, speed, heading, circle, r, n):
-    """Any convex fence about home and any heading, crossed in steady flight: after the
-    breach the vehicle is never farther outside than its braking distance at that speed
-    (and two periods' travel: the breach is seen at the end of a period)."""
+    """Any convex fence about home and any heading, crossed in flight: after the
+    breach the vehicle is never farther outside than its braking distance at the speed
+    it had then (and two periods' travel: the breach is seen at the end of a period)."""
     pts = None if circle else regular_polygon((0.0, 0.0), r, n, heading / 3.0)
     items = [fence_item(0, INC_CIRCLE, 0.0, 0.0, r)] if circle else polygon_items(INC_POLY, pts)
     f = _hovering().copy(AutopilotParams(fence_action=action))
@@ -470,18 +473,24 @@ def test_hold_return_land_stop_within_the_braking_distance(action, speed, headin
     stream = _offboard_velocity(f, (speed * math.cos(heading), speed * math.sin(heading), 0.0))
     worst = [0.0]
     still = [0]
+    at_breach = [0.0]  # the speed when the breach was seen
 
     def tick(fl: Flight) -> bool:
         stream(fl)
         out = _outside_m(pts, r, fl.pos)
         worst[0] = max(worst[0], out)
         v = fl.body.vel_enu_mps
+        if fl.ap.fence_watch.breaches and not at_breach[0]:
+            at_breach[0] = math.hypot(*v[:2])
         still[0] = still[0] + 1 if fl.ap.fence_watch.breaches and math.hypot(*v[:2]) < 0.05 else 0
         return still[0] < 100  # stopped for a second after the breach: done
 
     f.run(r / speed + 8.0, tick)
     assert f.ap.fence_watch.breaches == 1 and f.ap.mode is not Mode.OFFBOARD
-    assert worst[0] <= _braking_m(speed) + speed * 2 * DT + 0.05, (worst[0], _braking_m(speed))
+    # at the speed it had (a small fence is met before the velocity loop has settled)
+    v_breach = max(speed, at_breach[0])
+    braking = _braking_m(v_breach, heading)
+    assert worst[0] <= braking + v_breach * 2 * DT + 0.05, (worst[0], braking, v_breach)
 
 
 @settings(max_examples=200, deadline=None)

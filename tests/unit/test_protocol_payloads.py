@@ -88,7 +88,7 @@ def refused(data: bytes, type_: type[msgspec.Struct], reason: str, match: str | 
 # ---------------------------------------------------------------- golden bytes
 
 LEADER_GOLDEN = bytes.fromhex(
-    "87a474797065ab4c65616465725374617465a6736368656d6101a3745f73cb40"
+    "87a474797065ab4c65616465725374617465a6736368656d6102a3745f73cb40"
     "29000000000000a9706f735f656e755f6d93cb401e000000000000cbbff40000"
     "00000000cb4000000000000000ab76656c5f656e755f6d707393cb3fe3333333"
     "333333cb0000000000000000cb8000000000000000ac6163635f656e755f6d70"
@@ -96,7 +96,7 @@ LEADER_GOLDEN = bytes.fromhex(
     "656e745f6d6f6e6f5f73cb0000000000000000"
 )
 VEHICLE_GOLDEN = bytes.fromhex(
-    "8da474797065ac56656869636c655374617465a6736368656d6101a376696403"
+    "8ea474797065ac56656869636c655374617465a6736368656d6102a376696403"
     "a3745f73cb4029000000000000a47469636bcd04e2af6167656e745f706f735f"
     "656e755f6d93cb401e000000000000cbbfd0000000000000cb40000000000000"
     "00b16167656e745f76656c5f656e755f6d707393cb3fe3333333333333cb0000"
@@ -105,7 +105,7 @@ VEHICLE_GOLDEN = bytes.fromhex(
     "7393cb3fe2e147ae147ae1cb3f847ae147ae147bcbbf947ae147ae147ba6715f"
     "7778797a94cb3ff0000000000000cb0000000000000000cb0000000000000000"
     "cb0000000000000000a561726d6564c3a66c616e646564c2a46d6f6465a84f66"
-    "66626f617264"
+    "66626f617264a774726170706564c2"
 )
 
 
@@ -126,7 +126,7 @@ def test_wire_shape_is_a_map_led_by_type_and_schema() -> None:
         d = as_dict(msg)
         assert list(d)[:2] == ["type", "schema"]
         assert d["type"] == type(msg).__name__
-        assert d["schema"] == SCHEMA_VERSION == 1
+        assert d["schema"] == SCHEMA_VERSION == 2
     assert list(as_dict(VEHICLE)) == ["type", "schema", *VehicleState.__struct_fields__[1:]]
 
 
@@ -310,27 +310,35 @@ def test_refuses_wrong_message_type() -> None:
 
 def test_refuses_other_schema_versions() -> None:
     d = as_dict(VEHICLE)
-    msg = refused(raw({**d, "schema": 2}), VehicleState, "schema")
-    assert "VehicleState" in msg and "schema version 2" in msg and "reads 1" in msg
-    for bad in ("1", True, 1.0, None):
+    msg = refused(raw({**d, "schema": 1}), VehicleState, "schema")  # before `trapped`
+    assert "VehicleState" in msg and "schema version 1" in msg and "reads 2" in msg
+    msg = refused(raw({**d, "schema": 3}), VehicleState, "schema")
+    assert "schema version 3" in msg and "reads 2" in msg
+    for bad in ("2", True, 2.0, None):
         refused(raw({**d, "schema": bad}), VehicleState, "schema")
     del d["schema"]
     refused(raw(d), VehicleState, "schema", "no int 'schema'")
     nested = as_dict(TICK)
-    nested["leader"]["schema"] = 2
-    refused(raw(nested), ClockTick, "schema", "LeaderState has schema version 2")
+    nested["leader"]["schema"] = 1
+    refused(raw(nested), ClockTick, "schema", "LeaderState has schema version 1")
 
 
 def test_refuses_wrong_or_missing_fields() -> None:
     d = as_dict(VEHICLE)
     refused(raw({**d, "colour": "red"}), VehicleState, "fields", "unknown field `colour`")
     for name in VehicleState.__struct_fields__[1:]:
+        if name == "trapped":
+            continue  # optional (False): checked below
         partial = dict(d)
         del partial[name]
         refused(raw(partial), VehicleState, "fields", f"missing required field `{name}`")
     refused(raw({**d, "t_s": "now"}), VehicleState, "fields", r"\$\.t_s")
     refused(raw({**d, "vid": 3.0}), VehicleState, "fields", r"\$\.vid")
     refused(raw({**d, "armed": 1}), VehicleState, "fields", r"\$\.armed")
+    refused(raw({**d, "trapped": 1}), VehicleState, "fields", r"\$\.trapped")
+    untrapped = dict(d)
+    del untrapped["trapped"]
+    assert decode(raw(untrapped), VehicleState).trapped is False
     refused(raw({**d, "tick": True}), VehicleState, "fields", r"\$\.tick")
     refused(raw({**d, "mode": 7}), VehicleState, "fields", r"\$\.mode")
     nested = as_dict(TICK)
@@ -420,8 +428,8 @@ def test_refuses_duplicate_obstacle_names_and_bad_modes() -> None:
 def test_building_an_invalid_payload_fails_the_same_way() -> None:
     with pytest.raises(PayloadError, match=r"1\.\.250"):
         msgspec.structs.replace(VEHICLE, vid=0)
-    with pytest.raises(PayloadError, match="schema version 2"):
-        msgspec.structs.replace(LEADER, schema=2)
+    with pytest.raises(PayloadError, match="schema version 3"):
+        msgspec.structs.replace(LEADER, schema=3)
     with pytest.raises(PayloadError, match="bool"):
         msgspec.structs.replace(VEHICLE, armed=1)
     with pytest.raises(PayloadError, match="norm"):
@@ -511,6 +519,11 @@ def test_clock_tick_and_proximity_carry_agents_and_reject_bad_ones() -> None:
     assert back == tick and back.agents[1] == (2, (1.0, 1.0, 2.0), (0.0, 0.0, 0.0))
     with pytest.raises(PayloadError):
         ClockTick(tick=1, t_s=0.0, leader=leader, agents=((1, (0.0, 0.0, 0.0)),))  # no velocity
+    held = ClockTick(tick=100, t_s=1.0, leader=leader, trapped=(2, 5))
+    assert decode(encode(held), ClockTick).trapped == (2, 5) and tick.trapped == ()
+    for bad_ids in ((0,), (251,), (1.5,), ("2",), 3):
+        with pytest.raises(PayloadError, match="trapped"):
+            ClockTick(tick=1, t_s=0.0, leader=leader, trapped=bad_ids)  # type: ignore[arg-type]
     px = Proximity(t_s=2.0, positions=((3, (1.0, 2.0, 3.0)),))
     assert decode(encode(px), Proximity) == px
     for bad in (
@@ -540,7 +553,7 @@ def test_scenario_config_round_trips_and_validates() -> None:
 
 
 PROXIMITY_GOLDEN = bytes.fromhex(
-    "85a474797065a950726f78696d697479a6736368656d6101a3745f73cb400400"
+    "85a474797065a950726f78696d697479a6736368656d6102a3745f73cb400400"
     "0000000000a9706f736974696f6e7392920193cb3ff0000000000000cb400000"
     "0000000000cb4000000000000000920393cb3fe0000000000000cbbff0000000"
     "000000cb4000000000000000aa76656c6f63697469657392920193cb3fe33333"

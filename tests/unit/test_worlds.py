@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from world_cases import load_world
 
 from world import shapes
-from world.generate import generate_world
+from world.generate import Distribution, generate_world
 from world.obstacles import Obstacle, ObstacleMotion
 from world.paths import PathParams, in_sight, plan_path
 
@@ -26,7 +26,8 @@ def test_generated_worlds_load_start_safe_and_end_reachable(tmp_path, seed, inde
     scn = load_world(world, tmp_path / f"{seed}-{index}")
     assert 3 <= scn.n_vehicles <= 12
     assert 1 <= len(scn.obstacles) <= 8
-    assert scn.duration_s <= 60.0
+    dist = Distribution()
+    assert scn.duration_s <= dist.obstacle_window_s + dist.settle_s
     for ob in scn.obstacles:
         assert math.hypot(*ob.motion.vel_enu_mps) <= 0.5 + 1e-9
         for p in scn.initial_enu_m:

@@ -31,9 +31,11 @@ zones. `d - D` is reduced by one tick of travel (|v| dt) since u is held over a
 tick. Inside D the same formula with a negative root pushes out.
 
 The QP (vehicle_sim.core.qp) minimises |u - u_law|^2. When no u meets every
-constraint within |u| <= accel_max, the agent brakes as hard as allowed: the
-command that meets every constraint relaxed by the same smallest slack
-(`least_violating`), and the tick reports `infeasible`.
+constraint within |u| <= accel_max, the agent brakes as hard as allowed,
+obstacles first: the command that meets every obstacle constraint and the
+pair constraints relaxed by the same smallest slack, or, when the obstacles
+alone cannot be met, every constraint relaxed alike (`least_violating`); the
+tick reports `infeasible`.
 """
 
 from __future__ import annotations
@@ -178,6 +180,7 @@ def safe_accel(
     """The filtered acceleration. `others`: (position, velocity) of the vehicles
     heard; the caller may leave out those beyond `pair_reach_m`."""
     rows: list[Row] = []
+    pairs: list[Row] = []
     for sp in surface:
         r = obstacle_row(pos, vel, sp, obstacle_clearance_m, p, dt_s)
         if r is not None:
@@ -185,7 +188,7 @@ def safe_accel(
     for q, w in others:
         r = pair_row(pos, vel, q, w, vehicle_separation_m, p, dt_s)
         if r is not None:
-            rows.append(r)
+            pairs.append(r)
     # the floor binds only within its reach (below half of it: on the ground or
     # taking off, no floor)
     above = pos[2] - p.floor_m
@@ -203,31 +206,45 @@ def safe_accel(
                 p.gamma_per_s,
             )
         )
-    if not rows:
+    if not rows and not pairs:
         return SafetyOutput(u_law, False, False)
-    u = project(u_law, rows, accel_max_mps2)
+    u = project(u_law, rows + pairs, accel_max_mps2)
     if u is None:
-        return SafetyOutput(least_violating(u_law, rows, accel_max_mps2), True, True)
+        return SafetyOutput(least_violating(u_law, rows, pairs, accel_max_mps2), True, True)
     changed = (u[0] - u_law[0]) ** 2 + (u[1] - u_law[1]) ** 2 + (u[2] - u_law[2]) ** 2 > 1e-12
     return SafetyOutput(u, changed, False)
 
 
-def least_violating(u_law: Vec3, rows: list[Row], accel_max_mps2: float) -> Vec3:
-    """When no |u| <= accel_max meets every row: the u nearest the law's that
-    meets all of them relaxed by the same smallest slack s (bisection to 1 %
-    of accel_max): braking as hard as allowed against the tightest constraints,
-    continuous in the data (a bang-bang fallback would shake the tracker)."""
-    lo, hi = 0.0, 2.0 * accel_max_mps2 + max(0.0, -min(r[3] for r in rows))
+def least_violating(
+    u_law: Vec3, hard: list[Row], pairs: list[Row], accel_max_mps2: float
+) -> Vec3:
+    """When no |u| <= accel_max meets every row: obstacles (and the floor)
+    first. If some u meets every obstacle row, the u nearest the law's that
+    meets them and the pair rows relaxed by the same smallest slack (the
+    neighbour still holds its own half of each pair constraint, and an
+    obstacle does not give way); else the u that meets all rows relaxed by
+    the same smallest slack. Bisection to 1 % of accel_max: braking as hard as
+    allowed against the tightest constraints, continuous in the data (a
+    bang-bang fallback would shake the tracker)."""
+    if pairs and (not hard or project(u_law, hard, accel_max_mps2) is not None):
+        return _relaxed(u_law, hard, pairs, accel_max_mps2)
+    return _relaxed(u_law, [], hard + pairs, accel_max_mps2)
+
+
+def _relaxed(u_law: Vec3, hard: list[Row], soft: list[Row], accel_max_mps2: float) -> Vec3:
+    """The u nearest u_law meeting `hard` and `soft` relaxed by the smallest
+    common slack (`hard` is known to be feasible alone)."""
+    lo, hi = 0.0, 2.0 * accel_max_mps2 + max(0.0, -min(r[3] for r in soft))
     best: Vec3 | None = None
     while hi - lo > 0.01 * accel_max_mps2:
         mid = 0.5 * (lo + hi)
-        u = project(u_law, [(a, b, c, d + mid) for a, b, c, d in rows], accel_max_mps2)
+        u = project(u_law, hard + [(a, b, c, d + mid) for a, b, c, d in soft], accel_max_mps2)
         if u is None:
             lo = mid
         else:
             hi, best = mid, u
     if best is None:
-        best = project(u_law, [(a, b, c, d + hi) for a, b, c, d in rows], accel_max_mps2)
+        best = project(u_law, hard + [(a, b, c, d + hi) for a, b, c, d in soft], accel_max_mps2)
     return best if best is not None else (0.0, 0.0, 0.0)
 
 

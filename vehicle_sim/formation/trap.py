@@ -15,14 +15,28 @@ obstacles' signed distance to the slot, or to the reachable point nearest to it;
 `escape_accel` flies the agent along it (the filter still guards every tick).
 The vehicle leaves the trap when its slot is within EXIT_ERROR_M, or in sight
 (the straight segment clear), and reports the reason when no path exists.
+
+A trapped vehicle must not take its neighbours with it: the consensus term
+pulls each vehicle toward where its neighbours' slots are shifted to, so one
+vehicle held in a cup drags the vehicles that hear it back into the cup (and
+those that hear them), none of them held by the filter, so none of them
+flagged. With the filter on, `bound_neighbours` takes a trapped neighbour (the
+flag travels with its state: VehicleState.trapped, ClockTick.trapped) farther
+than NEIGHBOUR_DRAG_M from its own slot (which every vehicle knows: the leader
+it hears plus that neighbour's offset) at NEIGHBOUR_DRAG_M from it, in the same
+direction: the pull a trapped neighbour exerts is bounded. A neighbour that is
+not trapped counts as the paper's law has it.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 from vehicle_sim.core.rotation import Vec3
+from vehicle_sim.formation.law import AgentState, LeaderState
 
 HELD_MPS2 = 0.5
 """A tick is held when the filter removed at least this much of the law's
@@ -53,6 +67,10 @@ ESCAPE_ACCEL_SHARE = 0.5
 """The escape law uses at most this share of the agent's acceleration limit."""
 LOOKAHEAD_M = 0.8
 """The carrot runs this far ahead of the agent along the path [m]."""
+NEIGHBOUR_DRAG_M = 1.5
+"""A trapped neighbour counts in the consensus at most this far from its own
+slot [m] (TRAP_ERROR_M: a vehicle is trapped only beyond it, so the pull does
+not jump when the flag is raised)."""
 
 
 class TrapState(NamedTuple):
@@ -100,43 +118,77 @@ def update_hold(
     return TrapState(0.0, math.inf, 0.0, trapped)
 
 
-def carrot(path: tuple[Vec3, ...], pos: Vec3, lookahead_m: float) -> tuple[Vec3, tuple[Vec3, ...]]:
-    """The point `lookahead_m` ahead along the path from its point nearest pos,
-    and the path with the waypoints already passed dropped."""
+def carrot(
+    path: tuple[Vec3, ...], pos: Vec3, lookahead_m: float
+) -> tuple[Vec3, tuple[Vec3, ...], float]:
+    """The point `lookahead_m` ahead along the path from the path's point nearest
+    pos (on its segments, not only its waypoints), the path from the start of
+    that segment on (the waypoints passed dropped: one left when pos is past the
+    last segment), and the distance still to go: from pos to that nearest
+    point and along the path to its end."""
     if not path:
-        return pos, path
-    best_k, best_d = 0, math.inf
-    for k, w in enumerate(path):
-        d = math.dist(w, pos)
+        return pos, path, 0.0
+    if len(path) == 1:
+        return path[0], path, math.dist(pos, path[0])
+    best_k, best_d, best_p = 0, math.inf, path[0]
+    for k in range(len(path) - 1):
+        q = _nearest_on_segment(path[k], path[k + 1], pos)
+        d = math.dist(q, pos)
         if d < best_d:
-            best_k, best_d = k, d
+            best_k, best_d, best_p = k, d, q
+    if best_p == path[-1]:
+        return path[-1], path[-1:], best_d
     rest = path[best_k:]
-    left = lookahead_m
-    here = rest[0]
+    left = best_d + math.dist(best_p, rest[1]) + sum(
+        math.dist(a, b) for a, b in itertools.pairwise(rest[1:])
+    )
+    ahead = lookahead_m
+    here = best_p
     for w in rest[1:]:
         seg = math.dist(here, w)
-        if seg >= left:
-            f = left / seg
-            return (
+        if seg >= ahead:
+            f = ahead / seg
+            target = (
                 here[0] + f * (w[0] - here[0]),
                 here[1] + f * (w[1] - here[1]),
                 here[2] + f * (w[2] - here[2]),
-            ), rest
-        left -= seg
+            )
+            return target, rest, left
+        ahead -= seg
         here = w
-    return rest[-1], rest
+    return rest[-1], rest, left
+
+
+def _nearest_on_segment(a: Vec3, b: Vec3, p: Vec3) -> Vec3:
+    ux, uy, uz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    n2 = ux * ux + uy * uy + uz * uz
+    if n2 <= 0.0:
+        return a
+    f = ((p[0] - a[0]) * ux + (p[1] - a[1]) * uy + (p[2] - a[2]) * uz) / n2
+    if f <= 0.0:
+        return a
+    if f >= 1.0:
+        return b
+    return (a[0] + f * ux, a[1] + f * uy, a[2] + f * uz)
 
 
 def escape_accel(
-    pos: Vec3, vel: Vec3, target: Vec3, target_vel: Vec3, accel_max_mps2: float
+    pos: Vec3,
+    vel: Vec3,
+    target: Vec3,
+    target_vel: Vec3,
+    accel_max_mps2: float,
+    left_m: float | None = None,
 ) -> Vec3:
     """Fly toward `target` at up to ESCAPE_SPEED_MPS (faster by the target's own
-    velocity), a velocity loop of gain 2/s, limited to ESCAPE_ACCEL_SHARE of
-    accel_max (the carrot jumps when a path is planned again; the tracker
-    follows gentler turns more closely, and the filter keeps the rest)."""
+    velocity), slowing as the distance still to go (`left_m`, default the
+    distance to the target: along a path, what is left of it) shrinks, a
+    velocity loop of gain 2/s, limited to ESCAPE_ACCEL_SHARE of accel_max (the
+    carrot jumps when a path is planned again; the tracker follows gentler
+    turns more closely, and the filter keeps the rest)."""
     dx, dy, dz = target[0] - pos[0], target[1] - pos[1], target[2] - pos[2]
     d = math.sqrt(dx * dx + dy * dy + dz * dz)
-    speed = min(ESCAPE_SPEED_MPS, 1.5 * d)
+    speed = min(ESCAPE_SPEED_MPS, 1.5 * (d if left_m is None else max(d, left_m)))
     k = speed / d if d > 1e-9 else 0.0
     wx, wy, wz = target_vel[0] + k * dx, target_vel[1] + k * dy, target_vel[2] + k * dz
     ux, uy, uz = 2.0 * (wx - vel[0]), 2.0 * (wy - vel[1]), 2.0 * (wz - vel[2])
@@ -146,3 +198,38 @@ def escape_accel(
         s = limit / n
         ux, uy, uz = ux * s, uy * s, uz * s
     return (ux, uy, uz)
+
+
+def bound_neighbours(
+    neighbours: Sequence[tuple[float, AgentState, Vec3]],
+    leader: LeaderState | None,
+    trapped: Sequence[bool],
+    max_dev_m: float = NEIGHBOUR_DRAG_M,
+) -> Sequence[tuple[float, AgentState, Vec3]]:
+    """The neighbours as the consensus takes them with the filter on: a trapped
+    one farther than `max_dev_m` from its slot (leader + its offset) is moved
+    toward it, to `max_dev_m` away, its velocity's departure from the
+    leader's scaled alike (module docstring). Without a leader: unchanged."""
+    if leader is None:
+        return neighbours
+    (x0, y0, z0), (u0, v0, w0) = leader.pos_enu_m, leader.vel_enu_mps
+    out = list(neighbours)
+    for k, (a_ij, other, (lx, ly, lz)) in enumerate(neighbours):
+        if k >= len(trapped) or not trapped[k]:
+            continue
+        (px, py, pz), (vx, vy, vz) = other
+        sx, sy, sz = x0 + lx, y0 + ly, z0 + lz
+        dx, dy, dz = px - sx, py - sy, pz - sz
+        dev = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if dev <= max_dev_m:
+            continue
+        f = max_dev_m / dev
+        out[k] = (
+            a_ij,
+            AgentState(
+                (sx + f * dx, sy + f * dy, sz + f * dz),
+                (u0 + f * (vx - u0), v0 + f * (vy - v0), w0 + f * (vz - w0)),
+            ),
+            (lx, ly, lz),
+        )
+    return out

@@ -133,7 +133,7 @@ def _run_due_ticks(v: VehicleProcess, fl: FleetLink) -> None:
         others_vel = [vel for vid, _, vel in sorted(tick_msg.agents) if vid != v.vid]
         agents = {vid: AgentState(pos, vel) for vid, pos, vel in tick_msg.agents}
         send_telemetry(v)
-        v.step(v.inputs(leader, others, agents, others_vel))
+        v.step(v.inputs(leader, others, agents, others_vel, frozenset(tick_msg.trapped)))
         v.publish_state()  # tick k + 1: also the report that tick k is done
 
 def run_realtime(
@@ -262,14 +262,17 @@ def _realtime_inputs(v: VehicleProcess, fl: FleetLink) -> FormationInputs | None
             for p, v in zip(others, v.others_cache[2], strict=True)
         ]
     agents = {}
+    trapped = set()
     timeout_s = v.tunables().autopilot.neighbour_timeout_s
     for j, st in fl.inbox.latest_neighbour.items():
         dj = t - st.t_s
         if dj > timeout_s:
             continue  # a lost neighbour leaves the consensus term
+        if st.trapped:
+            trapped.add(j)
         (qx, qy, qz), (ux, uy, uz) = st.agent_pos_enu_m, st.agent_vel_enu_mps
         agents[j] = AgentState((qx + ux * dj, qy + uy * dj, qz + uz * dj), st.agent_vel_enu_mps)
-    return v.inputs(leader, others, agents, v.others_cache[2])
+    return v.inputs(leader, others, agents, v.others_cache[2], frozenset(trapped))
 
 def realtime_report(v: VehicleProcess) -> Any:
     """Leader latency (p50, p99), worst clock lag and the process's CPU share

@@ -270,9 +270,11 @@ class VehicleProcess:
         others: list[tuple[float, float, float]],
         neighbour_agents: dict[int, AgentState],
         others_vel: list[tuple[float, float, float]] | None = None,
+        trapped: frozenset[int] = frozenset(),
     ) -> FormationInputs | None:
         """`others`: the other vehicles' positions, in vehicle id order (and
-        `others_vel` their velocities, for the safety filter)."""
+        `others_vel` their velocities, for the safety filter); `trapped`: the
+        ids of the vehicles in a concave trap."""
         fl = self.fleet_link
         if fl is None or fl.inbox.scenario is None:
             return None
@@ -290,7 +292,10 @@ class VehicleProcess:
         a_i0 = failsafe.leader_weight(
             scn.topology.leader_weights[i], len(neighbours), leader is not None
         )
-        return FormationInputs(offsets[i], leader, a_i0, neighbours, others, others_vel or ())
+        held = [j + 1 in trapped for j, _ in self.in_nbrs_cache[1] if j + 1 in neighbour_agents]
+        return FormationInputs(
+            offsets[i], leader, a_i0, neighbours, others, others_vel or (), held
+        )
 
     def config(self) -> OnboardConfig:
         """The core's configuration, rebuilt only when the scenario, the method or
@@ -372,6 +377,7 @@ class VehicleProcess:
                 armed=self.ap.armed,
                 landed=b.landed,
                 mode=self.ap.mode.value,
+                trapped=self.state.trap.trapped,
             )
         )
 
