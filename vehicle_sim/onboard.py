@@ -298,7 +298,10 @@ def _escape_plan(
     released earlier, the law's consensus pulls it back into the same cup."""
     if math.dist(pos, slot) < EXIT_ERROR_M:
         return NOT_TRAPPED
-    used_up = len(trap.path_enu_m) == 1
+    # a path used up is planned again soon, unless the last search failed (its
+    # path led to the reachable point nearest the slot: searching again at once
+    # costs the most and finds the same)
+    used_up = len(trap.path_enu_m) == 1 and not trap.reason
     since_s = t_s - trap.planned_t_s
     if since_s < REPLAN_MIN_S or (since_s < REPLAN_S and not used_up):
         return trap

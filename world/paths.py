@@ -31,8 +31,9 @@ class PathParams:
     cell_m: float = 0.4
     max_expansions_flat: int = 3000
     """Budget of the horizontal search [cells]."""
-    max_expansions: int = 2000
-    """Budget of the 3-D search [cells]."""
+    max_expansions: int = 8000
+    """Budget of the 3-D search [cells] (2000 left a vehicle behind a wall longer
+    than the search box's margin stuck: climbing over it took more)."""
     free_extra_m: float = 0.1
     """A cell is free when its centre is clearance + this from every surface [m]
     (narrow gates stay open; the safety filter, not the path, keeps the distance)."""
@@ -150,6 +151,11 @@ def _search(
     lower: dict[tuple[int, int, int], float] = {
         start: signed_distance_lb(obstacles, t_s, start_enu_m, free_m + 2.0 * h)
     }
+    # a vehicle the filter holds nearer a surface than free_m (at D, in a
+    # corner) would find no free cell next to it: a cell is free when it is at
+    # least as clear as the start, so the path never leads nearer a surface
+    # than the vehicle already is
+    free_m = max(0.0, min(free_m, lower[start]))
     # a goal inside or near a surface: no free cell is nearer to it than its
     # deficit (1-Lipschitz), so the first cell that near it counts as arriving
     goal_sd = signed_distance_lb(obstacles, t_s, goal_enu_m, free_m + 2.0 * h)

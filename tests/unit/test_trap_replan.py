@@ -49,3 +49,24 @@ def test_a_path_is_planned_again_no_sooner_than_the_minimum(monkeypatch, path) -
     )
     assert again.trapped and again.planned_t_s == pytest.approx(planned_t_s + later)
     assert len(searches) == 1
+
+
+def test_a_used_up_path_of_a_failed_search_waits_the_full_replan_period(monkeypatch) -> None:
+    """A search that could not reach the slot led to the reachable point nearest it:
+    there, searching again after REPLAN_MIN_S would cost the most (the whole budget)
+    and find the same, so it waits REPLAN_S."""
+    cfg = onboard_config(load_scenario("paper-static"), "proposed")
+    searches: list[float] = []
+    real = onboard.plan_path
+
+    def counted(*args, **kwargs):
+        searches.append(args[1])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(onboard, "plan_path", counted)
+    trap = TrapState(trapped=True, path_enu_m=(POS,), planned_t_s=10.0, reason="enclosed")
+    for dt_s in (1.01 * REPLAN_MIN_S, 0.5 * REPLAN_S, 0.99 * REPLAN_S):
+        assert onboard._escape_plan(trap, 10.0 + dt_s, POS, SLOT, (0, 0, 0), [_cup()], cfg) is trap
+    assert searches == []
+    onboard._escape_plan(trap, 10.0 + 1.01 * REPLAN_S, POS, SLOT, (0, 0, 0), [_cup()], cfg)
+    assert len(searches) == 1

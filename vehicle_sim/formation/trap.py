@@ -59,8 +59,9 @@ that cannot reach the slot leads to the reachable cell nearest it, which may be
 where the vehicle already is, and planning again every tick then cost 0.3 s of
 CPU per vehicle and tick (a sweep world with 12 vehicles trapped at once ran
 for over 25 minutes)."""
-ESCAPE_SPEED_MPS = 3.0
-"""Speed along the escape path."""
+ESCAPE_SPEED_MPS = 2.0
+"""Speed along the escape path [m/s] (at 3 m/s, vehicles escaping toward each
+other found no safe command, and their bodies lagged into zone entries)."""
 PREDICT_S = 8.0
 """The escape path leads to where the slot will be this far ahead at most [s]."""
 ESCAPE_ACCEL_SHARE = 0.5
