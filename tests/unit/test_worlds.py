@@ -7,6 +7,7 @@ import math
 
 import hypothesis.strategies as st
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from world_cases import load_world
 
@@ -61,6 +62,26 @@ def test_path_out_of_a_cup_leads_around_it_and_keeps_its_clearance():
         assert hit is not None and hit[1] >= 0.35
     xs = np.array([p[0] for p in res.waypoints_enu_m])
     assert xs.min() < -2.0 or max(p[2] for p in res.waypoints_enu_m) > 4.0  # out, then round
+
+
+def test_a_vehicle_held_in_a_narrow_slot_is_not_boxed_in():
+    """Between two walls 0.8 m apart the vehicle is 0.4 m from each (the filter
+    keeps D = 0.35 m), nearer than a free cell's clearance (0.45 m) everywhere in
+    the slot: it used to find no free cell next to it and stay. A cell within half
+    a cell of the start's own clearance counts as free, so the path leads out,
+    never nearer a wall than that."""
+    v, f = shapes.merge(
+        shapes.prism(shapes.rectangle(0.0, 0.7, 4.0, 0.6), 0.0, 4.0),
+        shapes.prism(shapes.rectangle(0.0, -0.7, 4.0, 0.6), 0.0, 4.0),
+    )
+    walls = [Obstacle("slot", v, f, ObstacleMotion((0.0, 0.0, 0.0)))]
+    start, goal = (0.0, 0.0, 2.0), (5.0, 0.0, 2.0)
+    assert walls[0].nearest_enu(0.0, *start)[1] == pytest.approx(0.4)
+    res = plan_path(walls, 0.0, start, goal, 0.35)
+    assert res.reached and "boxed in" not in res.reason
+    for p in res.waypoints_enu_m:
+        hit = walls[0].nearest_enu(0.0, *p)
+        assert hit is None or hit[1] >= 0.4 - 0.2 - 1e-9
 
 
 def test_path_search_says_why_when_it_stops_short():
