@@ -152,10 +152,10 @@ def _search(
         start: signed_distance_lb(obstacles, t_s, start_enu_m, free_m + 2.0 * h)
     }
     # a vehicle the filter holds nearer a surface than free_m (at D, in a
-    # corner) would find no free cell next to it: a cell is free when it is
-    # within half a cell of the start's own clearance (a step of one cell from
-    # a corner may lead that much nearer the other wall)
-    free_m = max(0.0, min(free_m, lower[start] - 0.5 * h))
+    # corner) would find no free cell next to it: a cell is free when it is at
+    # least as clear as the start, so the path never leads nearer a surface
+    # than the vehicle already is
+    free_m = max(0.0, min(free_m, lower[start]))
     # a goal inside or near a surface: no free cell is nearer to it than its
     # deficit (1-Lipschitz), so the first cell that near it counts as arriving
     goal_sd = signed_distance_lb(obstacles, t_s, goal_enu_m, free_m + 2.0 * h)

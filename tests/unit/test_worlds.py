@@ -67,9 +67,11 @@ def test_path_out_of_a_cup_leads_around_it_and_keeps_its_clearance():
 def test_a_vehicle_held_in_a_narrow_slot_is_not_boxed_in():
     """Between two walls 0.8 m apart the vehicle is 0.4 m from each (the filter
     keeps D = 0.35 m), nearer than a free cell's clearance (0.45 m) everywhere in
-    the slot: it used to find no free cell next to it and stay. A cell within half
-    a cell of the start's own clearance counts as free, so the path leads out,
-    never nearer a wall than that."""
+    the slot: it used to find no free cell next to it and stay. A cell at least as
+    clear as the start counts as free, so the path leads out, never nearer a wall
+    than the vehicle already is. (Half a cell nearer than that, tried too, let
+    the escape run close along walls: in a 200-world sweep, 1 contact and 4 zone
+    entries where this rule has none.)"""
     v, f = shapes.merge(
         shapes.prism(shapes.rectangle(0.0, 0.7, 4.0, 0.6), 0.0, 4.0),
         shapes.prism(shapes.rectangle(0.0, -0.7, 4.0, 0.6), 0.0, 4.0),
@@ -81,7 +83,7 @@ def test_a_vehicle_held_in_a_narrow_slot_is_not_boxed_in():
     assert res.reached and "boxed in" not in res.reason
     for p in res.waypoints_enu_m:
         hit = walls[0].nearest_enu(0.0, *p)
-        assert hit is None or hit[1] >= 0.4 - 0.2 - 1e-9
+        assert hit is None or hit[1] >= 0.4 - 1e-9
 
 
 def test_path_search_says_why_when_it_stops_short():
