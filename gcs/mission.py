@@ -196,14 +196,9 @@ def tick(gs: GroundStation, k: int) -> None:
     state of tick k + 1 has arrived). A lost vehicle leaves the tick."""
     gs.last_tick = k
     t_k = k * gs.scenario.vehicle.rates.control_dt_s
-    agents = tuple(
-        (v, gs.states[v][k].agent_pos_enu_m, gs.states[v][k].agent_vel_enu_mps)
-        for v in gs.active()
-        if k in gs.states.get(v, {})
-    )
-    trapped = tuple(
-        v for v in gs.active() if k in gs.states.get(v, {}) and gs.states[v][k].trapped
-    )
+    ready = [(v, gs.states[v][k]) for v in gs.active() if k in gs.states.get(v, {})]
+    agents = tuple((v, st.agent_pos_enu_m, st.agent_vel_enu_mps) for v, st in ready)
+    trapped = tuple(v for v, st in ready if st.trapped)
     tick = payloads.ClockTick(
         tick=k, t_s=t_k, leader=gs._leader_payload(t_k), agents=agents, trapped=trapped
     )

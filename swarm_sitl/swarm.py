@@ -90,6 +90,8 @@ class SwarmSim:
         agents = [s.agent for s in self.states]
         positions = [a.pos_enu_m for a in agents]
         velocities = [a.vel_enu_mps for a in agents]
+        trapped = [s.trap.trapped for s in self.states]
+        anyone_trapped = any(trapped)  # else no per-neighbour flags at all
         new_states, new_aps, infos = [], [], []
         for i, st in enumerate(self.states):
             inputs = FormationInputs(
@@ -99,7 +101,7 @@ class SwarmSim:
                 [(w, agents[j], offsets[j]) for j, w in self._neigh[i]],
                 positions[:i] + positions[i + 1 :],
                 velocities[:i] + velocities[i + 1 :],
-                [self.states[j].trap.trapped for j, _ in self._neigh[i]],
+                [trapped[j] for j, _ in self._neigh[i]] if anyone_trapped else (),
             )
             nxt, ap, info = vehicle_tick(
                 st, self.autopilots[i], t, inputs, scn.obstacles, self.cfg, self.ap_params

@@ -226,7 +226,7 @@ def least_violating(
     the same smallest slack. Bisection to 1 % of accel_max: braking as hard as
     allowed against the tightest constraints, continuous in the data (a
     bang-bang fallback would shake the tracker)."""
-    if pairs and (not hard or project(u_law, hard, accel_max_mps2) is not None):
+    if hard and pairs and project(u_law, hard, accel_max_mps2) is not None:
         return _relaxed(u_law, hard, pairs, accel_max_mps2)
     return _relaxed(u_law, [], hard + pairs, accel_max_mps2)
 

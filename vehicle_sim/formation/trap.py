@@ -215,9 +215,10 @@ def bound_neighbours(
         return neighbours
     (x0, y0, z0), (u0, v0, w0) = leader.pos_enu_m, leader.vel_enu_mps
     out = list(neighbours)
-    for k, (a_ij, other, (lx, ly, lz)) in enumerate(neighbours):
+    for k, (a_ij, other, off) in enumerate(neighbours):
         if k >= len(trapped) or not trapped[k]:
             continue
+        lx, ly, lz = off
         (px, py, pz), (vx, vy, vz) = other
         sx, sy, sz = x0 + lx, y0 + ly, z0 + lz
         dx, dy, dz = px - sx, py - sy, pz - sz
@@ -231,6 +232,6 @@ def bound_neighbours(
                 (sx + f * dx, sy + f * dy, sz + f * dz),
                 (u0 + f * (vx - u0), v0 + f * (vy - v0), w0 + f * (vz - w0)),
             ),
-            (lx, ly, lz),
+            off,
         )
     return out

@@ -292,7 +292,11 @@ class VehicleProcess:
         a_i0 = failsafe.leader_weight(
             scn.topology.leader_weights[i], len(neighbours), leader is not None
         )
-        held = [j + 1 in trapped for j, _ in self.in_nbrs_cache[1] if j + 1 in neighbour_agents]
+        held = (
+            [j + 1 in trapped for j, _ in self.in_nbrs_cache[1] if j + 1 in neighbour_agents]
+            if trapped
+            else ()
+        )
         return FormationInputs(
             offsets[i], leader, a_i0, neighbours, others, others_vel or (), held
         )
