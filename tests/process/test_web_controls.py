@@ -120,10 +120,17 @@ def _click(page: Any, name: str) -> None:
 
 
 def _slot_offsets(url: str) -> np.ndarray:
-    nodes = tw.ViserState(url).nodes
-    slots = np.asarray(nodes["/fleet/slots"]["props"]["points"], dtype=float).reshape(-1, 3)
-    leader = np.asarray(nodes["/fleet/leader"]["props"]["position"], dtype=float)
-    return slots - leader
+    """The slots about the leader, as a new browser would get them. A snapshot
+    taken while the view is redrawing may hold the leader's node before its
+    position (a clean-clone CI run caught one): take another."""
+    for _ in range(50):
+        nodes = tw.ViserState(url).nodes
+        leader = nodes.get("/fleet/leader", {}).get("props", {}).get("position")
+        if leader is not None and "/fleet/slots" in nodes:
+            slots = np.asarray(nodes["/fleet/slots"]["props"]["points"], dtype=float)
+            return slots.reshape(-1, 3) - np.asarray(leader, dtype=float)
+        time.sleep(0.1)
+    raise AssertionError("no snapshot of the view held the leader's position")
 
 
 @pytest.mark.slow
