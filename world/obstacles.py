@@ -124,8 +124,16 @@ class MeshDistance:
         self.volume_m3: float = float(mesh.volume)
         cx, cy, cz = (float(c) for c in mesh.center_mass)
         self.centroid_body_m: Vec3 = (cx, cy, cz)
-        self._table = _face_table(mesh)
+        # per face, the table's row as Python floats: indexing a list of tuples
+        # costs a fraction of a numpy row's .tolist() in the per-tick query
+        self._rows: list[tuple[tuple[float, ...], tuple[float, ...]]] = [
+            (tuple(r[:12]), tuple(r[12:])) for r in _face_table(mesh).tolist()
+        ]
         self._n_faces = len(self.faces)
+        lo, hi = self.vertices_m.min(axis=0), self.vertices_m.max(axis=0)
+        self.box_lo_m: Vec3 = (float(lo[0]), float(lo[1]), float(lo[2]))
+        self.box_hi_m: Vec3 = (float(hi[0]), float(hi[1]), float(hi[2]))
+        """The mesh's axis-aligned bounding box in the body frame [m]."""
         bvh = fcl.BVHModel()  # python-fcl's BVHModel is BVHModel<OBBRSS>
         bvh.beginModel(len(self.vertices_m), self._n_faces)
         bvh.addSubModel(self.vertices_m, self.faces)
@@ -142,14 +150,32 @@ class MeshDistance:
     def n_faces(self) -> int:
         return self._n_faces
 
-    def concavity_depth_m(self) -> float:
+    def concavity_depth_m(self, enough_m: float = math.inf) -> float:
         """How far the convex hull's surface reaches away from the mesh [m]: the
-        largest distance from the mesh of the hull's vertices, face centres and
-        edge midpoints (0 for a convex mesh; the depth of a cup's hollow)."""
+        largest distance from the mesh of the hull's face centres and edge
+        midpoints (0 for a convex mesh; the depth of a cup's hollow). The hull's
+        vertices are mesh vertices, at distance 0, so they are not queried.
+
+        With `enough_m`, the first depth above it is returned (the largest hull
+        faces are tried first): enough to tell a concave mesh from a convex one."""
         hull = trimesh.Trimesh(self.vertices_m, self.faces, process=False).convex_hull
-        edges = hull.vertices[hull.edges_unique]
-        points = np.vstack([hull.vertices, hull.triangles_center, edges.mean(axis=1)])
-        return max(abs(self.nearest(*(float(c) for c in p))[1]) for p in points)
+        centres = hull.triangles_center[np.argsort(-hull.area_faces, kind="stable")]
+        edges = hull.vertices[hull.edges_unique].mean(axis=1)
+        depth_m = 0.0
+        for p in np.vstack([centres, edges]).tolist():
+            depth_m = max(depth_m, abs(self.nearest(p[0], p[1], p[2])[1]))
+            if depth_m > enough_m:
+                break
+        return depth_m
+
+    def box_distance_m(self, x: float, y: float, z: float) -> float:
+        """Distance from body-frame (x, y, z) to the bounding box (0 inside it): a
+        lower bound of the distance to the surface."""
+        (x0, y0, z0), (x1, y1, z1) = self.box_lo_m, self.box_hi_m
+        dx = x0 - x if x < x0 else (x - x1 if x > x1 else 0.0)
+        dy = y0 - y if y < y0 else (y - y1 if y > y1 else 0.0)
+        dz = z0 - z if z < z0 else (z - z1 if z > z1 else 0.0)
+        return math.sqrt(dx * dx + dy * dy + dz * dz)
 
     def nearest_face(self, x: float, y: float, z: float) -> int:
         """Index of a face holding a nearest surface point to body-frame (x, y, z)."""
@@ -175,9 +201,8 @@ class MeshDistance:
         """(closest point of triangle `face`, distance in m, signed by that
         triangle's pseudo-normals) for body-frame (x, y, z). The sign tells inside
         from outside only when `face` holds a nearest point of the whole mesh."""
-        (ax, ay, az, abx, aby, abz, acx, acy, acz, ab_ab, ab_ac, ac_ac, *normals) = self._table[
-            face
-        ].tolist()
+        corner, normals = self._rows[face]
+        (ax, ay, az, abx, aby, abz, acx, acy, acz, ab_ab, ab_ac, ac_ac) = corner
         # Ericson, Real-Time Collision Detection 5.1.5, with ab = b - a, ac = c - a and
         # d3..d6 rewritten from d1, d2 and the precomputed dot products.
         px, py, pz = x - ax, y - ay, z - az
@@ -253,8 +278,19 @@ class ObstacleMotion:
     yaw0_rad: float = 0.0
     yaw_rate_radps: float = 0.0
 
+    still_pose: tuple[Vec3, float] | None = field(
+        init=False, default=None, repr=False, compare=False
+    )
+    """A standing obstacle's one pose (None: it moves)."""
+
+    def __post_init__(self) -> None:
+        if not any(self.vel_enu_mps) and self.yaw_rate_radps == 0.0:
+            object.__setattr__(self, "still_pose", self.pose_at(0.0))
+
     def pose_at(self, t_s: float) -> tuple[Vec3, float]:
         """(body origin in ENU m, yaw about +z in rad wrapped to [-pi, pi]) at t_s."""
+        if self.still_pose is not None:
+            return self.still_pose  # the same as computed: x + 0 * t, remainder(yaw0)
         (x, y, z), (vx, vy, vz) = self.pos0_enu_m, self.vel_enu_mps
         yaw_rad = math.remainder(self.yaw0_rad + self.yaw_rate_radps * t_s, math.tau)
         return (x + vx * t_s, y + vy * t_s, z + vz * t_s), yaw_rad
@@ -278,9 +314,9 @@ class Obstacle:
     """Radius of the sphere about the centroid that holds every vertex (APF)."""
     max_surface_speed_mps: float = field(init=False)
     """The fastest any point of the surface moves (translation + yaw) [m/s]."""
-    concavity_m: float = field(init=False)
-    """MeshDistance.concavity_depth_m: above CONVEX_TOLERANCE_M the safety
-    filter probes the obstacle for more than its nearest point."""
+    convex: bool = field(init=False)
+    """Convex within CONVEX_TOLERANCE_M (MeshDistance.concavity_depth_m): its
+    nearest point alone bounds it; else the safety filter probes it for more."""
 
     def __post_init__(self) -> None:
         mesh_distance = MeshDistance(self.vertices_m, self.faces)
@@ -294,17 +330,13 @@ class Obstacle:
         object.__setattr__(
             self, "centroid_radius_m", float(np.max(np.linalg.norm(centred, axis=1)))
         )
-        object.__setattr__(self, "concavity_m", mesh_distance.concavity_depth_m())
+        depth_m = mesh_distance.concavity_depth_m(enough_m=CONVEX_TOLERANCE_M)
+        object.__setattr__(self, "convex", depth_m <= CONVEX_TOLERANCE_M)
         vx, vy, vz = self.motion.vel_enu_mps
         spin = abs(self.motion.yaw_rate_radps) * radius_m
         object.__setattr__(
             self, "max_surface_speed_mps", math.sqrt(vx * vx + vy * vy + vz * vz) + spin
         )
-
-    @property
-    def convex(self) -> bool:
-        """Convex within CONVEX_TOLERANCE_M: its nearest point alone bounds it."""
-        return self.concavity_m <= CONVEX_TOLERANCE_M
 
     def pose_at(self, t_s: float) -> tuple[Vec3, float]:
         return self.motion.pose_at(t_s)
@@ -320,16 +352,21 @@ class Obstacle:
         self, t_s: float, x: float, y: float, z: float, max_distance_m: float = math.inf
     ) -> tuple[Vec3, float] | None:
         """(nearest surface point in ENU m, signed distance in m) for the ENU point
-        (x, y, z) at time t_s, or None when the bounding sphere proves the surface is
-        farther than max_distance_m (no fcl call then). A result beyond max_distance_m
-        can still be returned when the sphere test cannot exclude it."""
+        (x, y, z) at time t_s, or None when the bounding sphere or the body-frame
+        bounding box proves the surface is farther than max_distance_m (no fcl call
+        then). A result beyond max_distance_m can still be returned when neither
+        test can exclude it."""
         (ox, oy, oz), yaw_rad = self.motion.pose_at(t_s)
         dx, dy, dz = x - ox, y - oy, z - oz
         reach_m = self.bounding_radius_m + max_distance_m
         if dx * dx + dy * dy + dz * dz > reach_m * reach_m:
             return None  # surface distance >= |p - origin| - bounding radius > max
         c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-        (qx, qy, qz), signed_m = self.distance.nearest(c * dx + s * dy, c * dy - s * dx, dz)
+        bx, by = c * dx + s * dy, c * dy - s * dx
+        distance = self.distance
+        if distance.box_distance_m(bx, by, dz) > max_distance_m:
+            return None  # the surface is no nearer than the bounding box
+        (qx, qy, qz), signed_m = distance.nearest(bx, by, dz)
         return (ox + c * qx - s * qy, oy + s * qx + c * qy, oz + qz), signed_m
 
     def vertices_enu_at(self, t_s: float) -> np.ndarray:
