@@ -100,7 +100,16 @@ def obstacle_clearance(traj: Trajectory) -> np.ndarray:
         bx = c * rel[..., 0] + s * rel[..., 1]
         by = -s * rel[..., 0] + c * rel[..., 1]
         bz = rel[..., 2]
-        far = np.sqrt(bx**2 + by**2 + bz**2) - radius
+        # a lower bound of the distance to the surface: the larger of the bounding
+        # sphere's and the bounding box's
+        lo, hi = query.box_lo_m, query.box_hi_m
+        box = np.sqrt(
+            sum(
+                np.maximum(np.maximum(lo[a] - b, b - hi[a]), 0.0) ** 2
+                for a, b in enumerate((bx, by, bz))
+            )
+        )
+        far = np.maximum(np.sqrt(bx**2 + by**2 + bz**2) - radius, box)
         for ti in range(t_n):
             for i in range(n):
                 if far[ti, i] > 3.0:  # only the sign of "far" matters for the minimum

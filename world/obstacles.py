@@ -124,11 +124,9 @@ class MeshDistance:
         self.volume_m3: float = float(mesh.volume)
         cx, cy, cz = (float(c) for c in mesh.center_mass)
         self.centroid_body_m: Vec3 = (cx, cy, cz)
-        # per face, the table's row as Python floats: indexing a list of tuples
-        # costs a fraction of a numpy row's .tolist() in the per-tick query
-        self._rows: list[tuple[tuple[float, ...], tuple[float, ...]]] = [
-            (tuple(r[:12]), tuple(r[12:])) for r in _face_table(mesh).tolist()
-        ]
+        # per face, the table's row as Python floats: indexing a list costs a
+        # fraction of a numpy row's .tolist() in the per-tick query
+        self._rows: list[list[float]] = _face_table(mesh).tolist()
         self._n_faces = len(self.faces)
         lo, hi = self.vertices_m.min(axis=0), self.vertices_m.max(axis=0)
         self.box_lo_m: Vec3 = (float(lo[0]), float(lo[1]), float(lo[2]))
@@ -201,15 +199,15 @@ class MeshDistance:
         """(closest point of triangle `face`, distance in m, signed by that
         triangle's pseudo-normals) for body-frame (x, y, z). The sign tells inside
         from outside only when `face` holds a nearest point of the whole mesh."""
-        corner, normals = self._rows[face]
-        (ax, ay, az, abx, aby, abz, acx, acy, acz, ab_ab, ab_ac, ac_ac) = corner
+        row = self._rows[face]
+        (ax, ay, az, abx, aby, abz, acx, acy, acz, ab_ab, ab_ac, ac_ac) = row[:12]
         # Ericson, Real-Time Collision Detection 5.1.5, with ab = b - a, ac = c - a and
         # d3..d6 rewritten from d1, d2 and the precomputed dot products.
         px, py, pz = x - ax, y - ay, z - az
         d1 = abx * px + aby * py + abz * pz
         d2 = acx * px + acy * py + acz * pz
         d3, d4, d5, d6 = d1 - ab_ab, d2 - ab_ac, d1 - ab_ac, d2 - ac_ac
-        # k: offset of the feature's pseudo-normal in `normals` (face 0, edges ab 3,
+        # k: offset of the feature's pseudo-normal after the corner's 12 numbers (face 0, edges ab 3,
         # bc 6, ca 9, vertices a 12, b 15, c 18, see _face_table); (u, v): closest point
         # a + u * ab + v * ac; s: the feature's vertex used as origin (0 a, 1 b, 2 c).
         if d1 <= 0.0 and d2 <= 0.0:
@@ -238,7 +236,8 @@ class MeshDistance:
             px, py, pz = px - abx, py - aby, pz - abz
         elif s == 2:
             px, py, pz = px - acx, py - acy, pz - acz
-        side = px * normals[k] + py * normals[k + 1] + pz * normals[k + 2]
+        k += 12  # the pseudo-normals follow the 12 numbers of the corner
+        side = px * row[k] + py * row[k + 1] + pz * row[k + 2]
         return (qx, qy, qz), (dist if side >= 0.0 else -dist)
 
 
@@ -314,9 +313,8 @@ class Obstacle:
     """Radius of the sphere about the centroid that holds every vertex (APF)."""
     max_surface_speed_mps: float = field(init=False)
     """The fastest any point of the surface moves (translation + yaw) [m/s]."""
-    convex: bool = field(init=False)
-    """Convex within CONVEX_TOLERANCE_M (MeshDistance.concavity_depth_m): its
-    nearest point alone bounds it; else the safety filter probes it for more."""
+    _convex: list[bool] = field(init=False, repr=False)
+    """`convex`, once asked (the world generator's candidates never are)."""
 
     def __post_init__(self) -> None:
         mesh_distance = MeshDistance(self.vertices_m, self.faces)
@@ -330,13 +328,27 @@ class Obstacle:
         object.__setattr__(
             self, "centroid_radius_m", float(np.max(np.linalg.norm(centred, axis=1)))
         )
-        depth_m = mesh_distance.concavity_depth_m(enough_m=CONVEX_TOLERANCE_M)
-        object.__setattr__(self, "convex", depth_m <= CONVEX_TOLERANCE_M)
+        object.__setattr__(self, "_convex", [])
         vx, vy, vz = self.motion.vel_enu_mps
         spin = abs(self.motion.yaw_rate_radps) * radius_m
         object.__setattr__(
             self, "max_surface_speed_mps", math.sqrt(vx * vx + vy * vy + vz * vz) + spin
         )
+
+    @property
+    def convex(self) -> bool:
+        """Convex within CONVEX_TOLERANCE_M (MeshDistance.concavity_depth_m): its
+        nearest point alone bounds it; else the safety filter probes it for more.
+        Found on the first call (`prepared`)."""
+        if not self._convex:
+            depth_m = self.distance.concavity_depth_m(enough_m=CONVEX_TOLERANCE_M)
+            self._convex.append(depth_m <= CONVEX_TOLERANCE_M)
+        return self._convex[0]
+
+    def prepared(self) -> Obstacle:
+        """This obstacle, with what the control tick asks found now (`convex`)."""
+        _ = self.convex
+        return self
 
     def pose_at(self, t_s: float) -> tuple[Vec3, float]:
         return self.motion.pose_at(t_s)

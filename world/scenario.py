@@ -494,6 +494,6 @@ def _obstacle(o: ObstacleSpec, i: int, path: Path) -> Obstacle:
         scale = o.scale
     motion = ObstacleMotion(o.position_enu_m, o.velocity_enu_mps, o.yaw_rad, o.yaw_rate_radps)
     try:
-        return obstacle_from_trimesh(o.name, mesh, motion, scale)
+        return obstacle_from_trimesh(o.name, mesh, motion, scale).prepared()
     except ValueError as exc:
         raise ScenarioError(mesh_path, f"{field}.mesh", str(exc)) from None

@@ -160,7 +160,8 @@ class FleetInbox:
                     pose.pos_enu_m, pose.vel_enu_mps, pose.yaw_rad, pose.yaw_rate_radps
                 )
                 try:
-                    built.append(Obstacle(name, np.asarray(vertices), np.asarray(faces), motion))
+                    ob = Obstacle(name, np.asarray(vertices), np.asarray(faces), motion)
+                    built.append(ob.prepared())
                 except ValueError:
                     self.rejected[f"mesh/{name}"] += 1
             order = list(self.obstacle_names)  # the scenario file's order
