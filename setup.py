@@ -1,11 +1,13 @@
-"""Build hook: the flight core's 500 Hz arithmetic compiled with mypyc.
+"""Build hook: the per-tick arithmetic of a vehicle compiled with mypyc.
 
-`vehicle_sim.core.rotation`, `vehicle_sim.core.dynamics` and `vehicle_sim.core.control` (the
-attitude loop, rotor mixer and rigid-body step that run five times per control
-tick) are plain typed Python; a regular install (`pip install .`) also compiles
-them to C extension modules with mypyc, which runs them about 2.5 times faster
-and gives the same floats bit for bit (tests/test_compiled_core.py). Everything
-else in the project stays interpreted.
+The flight core (`vehicle_sim/core`: the attitude loop, rotor mixer and
+rigid-body step that run five times per control tick, the safety filter's
+barriers) and the rest of one vehicle's control tick (`vehicle_sim/onboard.py`,
+the formation law and trap monitor in `vehicle_sim/formation`, the obstacle
+sensing in `world/contacts.py`) are plain typed Python; a regular install
+(`pip install .`) also compiles them to C extension modules with mypyc, which
+runs the flight core about 2.5 times faster and gives the same floats bit for
+bit (tests/process/test_compiled_core.py). Everything else stays interpreted.
 
 The compiled modules are an optimisation, never a requirement:
 
@@ -30,11 +32,23 @@ from setuptools import setup
 from setuptools.command.build_ext import build_ext
 
 CORE_DIR = "vehicle_sim/core"
-"""The one folder compiled: the flight core (tests/unit/test_layering.py checks it
-stays pure)."""
-COMPILED = sorted(
-    str(p.as_posix()) for p in Path(CORE_DIR).glob("*.py") if p.name != "__init__.py"
+"""The flight core: every module of it is compiled."""
+TICK_MODULES = (
+    "vehicle_sim/formation/law.py",
+    "vehicle_sim/formation/trap.py",
+    "vehicle_sim/onboard.py",
+    "world/contacts.py",
 )
+"""The rest of a control tick's own code (tests/unit/test_layering.py checks that
+everything compiled is pure)."""
+COMPILED = sorted(
+    [str(p.as_posix()) for p in Path(CORE_DIR).glob("*.py") if p.name != "__init__.py"]
+    + list(TICK_MODULES)
+)
+MYPY_FLAGS = ["--follow-imports=silent", "--ignore-missing-imports"]
+"""The build environment has no numpy, trimesh or msgspec: the modules that the
+compiled ones import are read for their types only, and their errors are not ours
+to fix here (`mypy .` checks the tree)."""
 
 
 def _say(text: str) -> None:
@@ -48,8 +62,8 @@ def _extensions() -> list[Any]:
     try:
         from mypyc.build import mypycify
 
-        return list(mypycify(COMPILED, opt_level="3"))
-    except Exception as exc:  # mypy missing or a type error: pure Python still works
+        return list(mypycify([*MYPY_FLAGS, *COMPILED], opt_level="3"))
+    except (Exception, SystemExit) as exc:  # mypy missing or a type error (mypyc exits)
         _say(f"mypyc unavailable ({exc}); the flight core stays pure Python")
         return []
 

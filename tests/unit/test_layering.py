@@ -4,7 +4,7 @@
   bottom, the command line at the top), function-level imports included;
 - the pure folders import no socket, zenoh, threading, select, subprocess,
   asyncio or viser, and read no clock (no `time` or `datetime` import);
-- the mypyc build (setup.py) names one folder, the flight core, which is pure;
+- everything the mypyc build (setup.py) compiles is pure;
 - no source file is over 500 lines.
 """
 
@@ -144,11 +144,23 @@ def test_pure_folders_do_no_io_and_read_no_clock(path: Path) -> None:
     assert not bad, f"{path.relative_to(ROOT)} imports {bad}"
 
 
-def test_the_compiled_build_names_one_folder_and_it_is_pure() -> None:
+def _compiled_entries() -> list[str]:
+    """setup.py's CORE_DIR and TICK_MODULES, read from its text."""
     text = (ROOT / "setup.py").read_text()
-    found = re.findall(r'^CORE_DIR = "([^"]+)"', text, flags=re.M)
-    assert found == ["vehicle_sim/core"], found
-    assert "vehicle_sim/core" in PURE
+    core = re.findall(r'^CORE_DIR = "([^"]+)"', text, flags=re.M)
+    block = re.search(r"^TICK_MODULES = \(([^)]*)\)", text, flags=re.M)
+    assert core == ["vehicle_sim/core"] and block is not None, "setup.py's compiled set moved"
+    return [*core, *re.findall(r'"([^"]+)"', block.group(1))]
+
+
+def test_everything_the_build_compiles_is_pure() -> None:
+    entries = _compiled_entries()
+    assert len(entries) > 1
+    for entry in entries:
+        assert (ROOT / entry).exists(), entry
+        assert any(entry == p or entry.startswith(p + "/") for p in PURE), (
+            f"{entry} is compiled (setup.py) but not in PURE"
+        )
 
 
 def test_no_source_file_is_over_500_lines() -> None:
