@@ -4,8 +4,13 @@ Prints the machine, vehicle-steps per second (physics steps of one vehicle,
 control and formation included, as in a scenario), the wall time of each paper
 scenario with the paper's law, the law with the safety filter and APF, the
 filter's share of a vehicle tick (the extra wall time of the filtered run over
-its total), and the nearest-point query cost on 500 to 50,000 face meshes. All
-figures come from one run, so ratios between them are fair.
+its total) and its ratio to the unfiltered run, and the nearest-point query cost
+on 500 to 50,000 face meshes. All figures come from one run, so ratios between
+them are fair.
+
+Each scenario's three runs take turns, ROUNDS times (once with --quick), and
+each figure is the fastest of its rounds: on a shared VM a run can be slowed by
+a third by its neighbours, and the fastest round is the one least disturbed.
 """
 
 from __future__ import annotations
@@ -20,12 +25,21 @@ from swarm_sitl.bench.obstacles import bench_nearest_query
 from swarm_sitl.swarm import simulate
 from world.scenario import load_scenario
 
+ROUNDS = 3
+"""Turns of each scenario's three runs; the fastest of each is reported."""
+METHODS = (
+    ("proposed", False, "proposed"),
+    ("proposed", True, "proposed + filter"),
+    ("apf", False, "apf"),
+)
+
 
 def bench_core(quick: bool = False, console: Console | None = None) -> dict[str, object]:
     con = console or Console()
     con.print(f"[bold]swarm-sitl bench core[/] on {machine_description()}")
     results: dict[str, object] = {"machine": machine_description()}
-    table = Table(title="paper scenarios, whole swarm in one process")
+    rounds = 1 if quick else ROUNDS
+    table = Table(title=f"paper scenarios, whole swarm in one process (fastest of {rounds} rounds)")
     for col in (
         "scenario",
         "method",
@@ -35,26 +49,25 @@ def bench_core(quick: bool = False, console: Console | None = None) -> dict[str,
         "x real time",
         "vehicle-steps/s",
         "filter share",
+        "x unfiltered",
     ):
         table.add_column(col, justify="right")
     runs = []
     for name in ("paper-static", "paper-dynamic"):
         scn = load_scenario(name)
         duration = 10.0 if quick else scn.duration_s
-        plain_s = 0.0
-        for method, safety, label in (
-            ("proposed", False, "proposed"),
-            ("proposed", True, "proposed + filter"),
-            ("apf", False, "apf"),
-        ):
-            t0 = time.perf_counter()
-            simulate(scn, method, duration_s=duration, safety=safety)
-            wall = time.perf_counter() - t0
-            share = ""
-            if method == "proposed" and not safety:
-                plain_s = wall
-            elif safety:
+        best = [float("inf")] * len(METHODS)
+        for _ in range(1 if quick else ROUNDS):
+            for k, (method, safety, _label) in enumerate(METHODS):
+                t0 = time.perf_counter()
+                simulate(scn, method, duration_s=duration, safety=safety)
+                best[k] = min(best[k], time.perf_counter() - t0)
+        plain_s = best[0]
+        for (_method, safety, label), wall in zip(METHODS, best, strict=True):
+            share = ratio = ""
+            if safety:
                 share = f"{100.0 * max(0.0, wall - plain_s) / wall:.0f} %"
+                ratio = f"{wall / plain_s:.2f}x"
             steps = scn.n_vehicles * duration * scn.vehicle.rates.physics_hz
             runs.append(
                 {
@@ -64,6 +77,7 @@ def bench_core(quick: bool = False, console: Console | None = None) -> dict[str,
                     "sim_s": duration,
                     "wall_s": wall,
                     "vehicle_steps_per_s": steps / wall,
+                    "rounds": 1 if quick else ROUNDS,
                 }
             )
             table.add_row(
@@ -75,6 +89,7 @@ def bench_core(quick: bool = False, console: Console | None = None) -> dict[str,
                 f"{duration / wall:.1f}",
                 f"{steps / wall:,.0f}",
                 share,
+                ratio,
             )
     con.print(table)
     results["scenarios"] = runs
@@ -98,5 +113,3 @@ def bench_core(quick: bool = False, console: Console | None = None) -> dict[str,
         "<= 1.3x the paper's law's wall time."
     )
     return results
-
-

@@ -382,7 +382,7 @@ def update(
                 st._replace(armed=False, mode=Mode.HOLD, landed_since_s=None, speed_mps=None), body
             )
         return st._replace(landed_since_s=since)
-    return st._replace(landed_since_s=None)
+    return st if st.landed_since_s is None else st._replace(landed_since_s=None)
 
 
 def _fly_mission(
