@@ -38,8 +38,8 @@ def bench_core(quick: bool = False, console: Console | None = None) -> dict[str,
     con = console or Console()
     con.print(f"[bold]swarm-sitl bench core[/] on {machine_description()}")
     results: dict[str, object] = {"machine": machine_description()}
-    rounds = 1 if quick else ROUNDS
-    table = Table(title=f"paper scenarios, whole swarm in one process (fastest of {rounds} rounds)")
+    rounds = "one round" if quick else f"fastest of {ROUNDS} rounds"
+    table = Table(title=f"paper scenarios, whole swarm in one process ({rounds})")
     for col in (
         "scenario",
         "method",
