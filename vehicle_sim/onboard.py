@@ -54,7 +54,6 @@ if TYPE_CHECKING:
     from world.scenario import Scenario
 
 
-
 @dataclass(frozen=True)
 class OnboardConfig:
     vehicle: VehicleParams
@@ -215,8 +214,17 @@ def _clearance(cfg: OnboardConfig) -> float:
     return cfg.formation.obstacle_zone.prohibited_m + cfg.safety.obstacle_margin_m
 
 
+def _dist(a: Vec3, b: Vec3) -> float:
+    """|a - b| (a compiled call; math.dist is a generic one)."""
+    dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
 def _fastest_surface_mps(obstacles: Sequence[Obstacle]) -> float:
-    return max((ob.max_surface_speed_mps for ob in obstacles), default=0.0)
+    fastest = 0.0  # a loop: mypyc compiles it, not a generator's max (a tenth of the time)
+    for ob in obstacles:
+        fastest = max(fastest, ob.max_surface_speed_mps)
+    return fastest
 
 
 def _filtered(
@@ -251,32 +259,31 @@ def _filtered(
         elif trap.trapped:
             target, path, left_m = carrot(trap.path_enu_m, pos, LOOKAHEAD_M)
             trap = trap._replace(path_enu_m=path)
-            command = escape_accel(
-                pos, vel, target, (0.0, 0.0, 0.0), g.accel_max_mps2, left_m
-            )
+            command = escape_accel(pos, vel, target, (0.0, 0.0, 0.0), g.accel_max_mps2, left_m)
     surface = surface_points(sensed, t_s, pos, vel, command, reach_m, sp.probe_m, sp.brake_mps2)
     speed = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
     sep = g.vehicle_zone.prohibited_m + sp.vehicle_margin_m
     near: list[tuple[Vec3, Vec3]] = []
     # one reach for every neighbour: closing at most this speed plus the fastest
-    fastest = max(
-        (math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) for w in others_vel_enu_mps),
-        default=0.0,
-    )
-    pair_reach = pair_reach_m(speed + fastest, sep, g.accel_max_mps2, sp)
+    fastest2 = 0.0
+    for w in others_vel_enu_mps:
+        fastest2 = max(fastest2, w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    pair_reach = pair_reach_m(speed + math.sqrt(fastest2), sep, g.accel_max_mps2, sp)
+    (px, py, pz), reach2 = pos, pair_reach * pair_reach
+    n_vel = len(others_vel_enu_mps)
     for k, q in enumerate(others_pos_enu_m):
-        if math.dist(q, pos) < pair_reach:
-            w = others_vel_enu_mps[k] if k < len(others_vel_enu_mps) else (0.0, 0.0, 0.0)
-            near.append((q, w))
+        dx, dy, dz = q[0] - px, q[1] - py, q[2] - pz
+        if dx * dx + dy * dy + dz * dz < reach2:
+            near.append((q, others_vel_enu_mps[k] if k < n_vel else (0.0, 0.0, 0.0)))
     out = safe_accel(
         command, pos, vel, surface, near, _clearance(cfg), sep, g.accel_max_mps2, sp, dt
     )
     if slot is not None and not trap.trapped:
         u = out.accel_enu_mps2
-        removed = math.dist(u, command)
+        removed = _dist(u, command)
         # held: the filter took from the command, or the law's own obstacle
         # repulsion balanced its pull (the paper's law has equilibria too)
-        trap = update_hold(trap, removed, math.dist(slot, pos), dt, avoiding)
+        trap = update_hold(trap, removed, _dist(slot, pos), dt, avoiding)
         if trap.trapped and leader is not None:
             trap = _escape_plan(trap, t_s, pos, slot, leader.vel_enu_mps, obstacles, cfg)
     return out.accel_enu_mps2, trap, out.active, out.infeasible
