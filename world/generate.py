@@ -8,7 +8,11 @@ The distribution (`Distribution`, one world per seed):
   shape.
 - A random directed topology in which the leader reaches everyone: a random
   spanning tree rooted at the leader (each vehicle hears the leader or one
-  vehicle placed before it), plus each other pair heard with probability 0.2.
+  vehicle placed before it), plus each other pair heard with probability 0.2;
+  drawn again until the law itself settles in time: its slowest mode decays
+  at 0.15 /s or faster (`formation.topology.formation_decay_per_s`: a 3 m slot
+  error under 0.1 m in the 20 s of settling). A long chain heard by few can
+  decay ten times slower; then the law, not the obstacles, decides completion.
 - The leader at 2 m flies straight, along a sine (amplitude 1 to 2 m), or turns
   on a circle of radius 15 to 30 m, at 0.4 to 0.7 m/s.
 - 1 to 8 obstacles placed along the leader's path from 10 s on, each at least 4 m
@@ -47,6 +51,7 @@ from typing import NamedTuple
 import numpy as np
 
 from vehicle_sim.core.rotation import Vec3
+from vehicle_sim.formation.topology import formation_decay_per_s
 from world import shapes
 from world.leader import LeaderTrajectory
 from world.obstacles import Obstacle, ObstacleMotion, obstacle_from_trimesh
@@ -57,6 +62,8 @@ KINDS = ("wall", "cup", "gate", "crossing", "mesh")
 BUILTIN_MESHES = ("rock.stl", "arch.obj", "ridge.ply", "tower.glb")
 CONVEX_MOVERS = ("rock.stl", "tower.glb", "box")
 FLIGHT_Z_M = 2.0
+BETA = 3.0
+"""The formation law's gain beta of every world (its [gains] table)."""
 
 
 @dataclass(frozen=True)
@@ -65,6 +72,9 @@ class Distribution:
     spacing_m: tuple[float, float] = (1.1, 1.6)
     switch_probability: float = 0.3
     extra_edge_probability: float = 0.2
+    min_decay_per_s: float = 0.15
+    """The slowest decay rate of the formation law's slot errors a topology may
+    have (`formation_decay_per_s`) [1/s]."""
     leader_speed_mps: tuple[float, float] = (0.4, 0.7)
     obstacles: tuple[int, int] = (1, 8)
     kind_weights: tuple[float, ...] = (0.25, 0.2, 0.15, 0.2, 0.2)
@@ -152,6 +162,23 @@ def random_topology(
             if i != j and adj[i][j] == 0.0 and rng.random() < extra_p:
                 adj[i][j] = 1.0
     return leader, adj
+
+
+def settling_topology(
+    rng: random.Random, n: int, d: Distribution
+) -> tuple[list[float], list[list[float]]]:
+    """`random_topology` drawn until its formation decays at d.min_decay_per_s
+    or faster (the fastest of 200 draws otherwise)."""
+    best: tuple[float, list[float], list[list[float]]] | None = None
+    for _ in range(200):
+        leader_w, adj = random_topology(rng, n, d.extra_edge_probability)
+        decay = formation_decay_per_s(leader_w, adj, BETA)
+        if decay >= d.min_decay_per_s:
+            return leader_w, adj
+        if best is None or decay > best[0]:
+            best = (decay, leader_w, adj)
+    assert best is not None
+    return best[1], best[2]
 
 
 def leader_path(rng: random.Random, kind: str, speed_mps: float) -> LeaderTrajectory:
@@ -370,7 +397,7 @@ def generate_world(
                 if arrays is not None:
                     meshes[cand.mesh] = arrays
                 break
-    leader_w, adj = random_topology(rng, n, dist.extra_edge_probability)
+    leader_w, adj = settling_topology(rng, n, dist)
     disturbance = rng.uniform(0.3, 1.0) if rng.random() < dist.disturbance_probability else 0.0
     text = _toml(
         name,
@@ -439,7 +466,7 @@ def _toml(
     ]
     lines += [
         "[gains]",
-        "beta = 3.0",
+        f"beta = {BETA}",
         "vehicle_gain_mps2 = 4.0",
         "obstacle_gain_mps2 = 6.0",
         "vehicle_zone_m = [0.55, 0.95]",

@@ -11,6 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from world_cases import load_world
 
+from vehicle_sim.formation.topology import formation_decay_per_s
 from world import shapes
 from world.generate import Distribution, generate_world
 from world.obstacles import Obstacle, ObstacleMotion
@@ -40,6 +41,9 @@ def test_generated_worlds_load_start_safe_and_end_reachable(tmp_path, seed, inde
             slot = (x0[0] + off[0], x0[1] + off[1], x0[2] + off[2])
             hit = ob.nearest_enu(t_end, *slot, max_distance_m=1.5)
             assert hit is None or hit[1] >= 1.5, f"a final slot is not clear of {ob.name}"
+    topo = scn.topology  # the law itself settles within the world's settling time
+    decay = formation_decay_per_s(topo.leader_weights, topo.adjacency, scn.formation.beta)
+    assert decay >= dist.min_decay_per_s
 
 
 

@@ -9,7 +9,9 @@ the leader), otherwise some follower can never learn where the formation is.
 
 from __future__ import annotations
 
+import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,3 +81,20 @@ def chain_topology(n: int, leader_links: tuple[int, ...] | None = None) -> Topol
     lw = tuple(1.0 if i in leader_links else 0.0 for i in range(n))
     adj = tuple(tuple(1.0 if abs(i - j) == 1 else 0.0 for j in range(n)) for i in range(n))
     return Topology(lw, adj)
+
+
+def formation_decay_per_s(
+    leader_weights: Sequence[float], adjacency: Sequence[Sequence[float]], beta: float
+) -> float:
+    """How fast the formation law's slowest mode decays, linearised (no
+    saturation, no obstacle) [1/s]. The law's consensus and leader terms give the
+    slot errors e'' = -beta M (e + e'), with M = diag(a_i0 + sum_j a_ij) - A; an
+    eigenvalue lam of beta M gives the modes s^2 + lam s + lam = 0. Positive when
+    the leader reaches everyone."""
+    a = np.asarray(adjacency, dtype=float)
+    m = np.diag(a.sum(axis=1) + np.asarray(leader_weights, dtype=float)) - a
+    slowest = -math.inf
+    for lam in np.linalg.eigvals(beta * m):
+        disc = np.sqrt(complex(lam * lam - 4.0 * lam))
+        slowest = max(slowest, float(((-lam + disc) / 2.0).real), float(((-lam - disc) / 2.0).real))
+    return -slowest
