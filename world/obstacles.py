@@ -313,7 +313,7 @@ class Obstacle:
     """Radius of the sphere about the centroid that holds every vertex (APF)."""
     max_surface_speed_mps: float = field(init=False)
     """The fastest any point of the surface moves (translation + yaw) [m/s]."""
-    _convex: list[bool] = field(init=False, repr=False)
+    _convex: bool | None = field(init=False, repr=False, default=None)
     """`convex`, once asked (the world generator's candidates never are)."""
 
     def __post_init__(self) -> None:
@@ -328,7 +328,6 @@ class Obstacle:
         object.__setattr__(
             self, "centroid_radius_m", float(np.max(np.linalg.norm(centred, axis=1)))
         )
-        object.__setattr__(self, "_convex", [])
         vx, vy, vz = self.motion.vel_enu_mps
         spin = abs(self.motion.yaw_rate_radps) * radius_m
         object.__setattr__(
@@ -340,10 +339,10 @@ class Obstacle:
         """Convex within CONVEX_TOLERANCE_M (MeshDistance.concavity_depth_m): its
         nearest point alone bounds it; else the safety filter probes it for more.
         Found on the first call (`prepared`)."""
-        if not self._convex:
+        if self._convex is None:
             depth_m = self.distance.concavity_depth_m(enough_m=CONVEX_TOLERANCE_M)
-            self._convex.append(depth_m <= CONVEX_TOLERANCE_M)
-        return self._convex[0]
+            object.__setattr__(self, "_convex", depth_m <= CONVEX_TOLERANCE_M)
+        return self._convex
 
     def prepared(self) -> Obstacle:
         """This obstacle, with what the control tick asks found now (`convex`)."""

@@ -11,6 +11,7 @@ compiler the same build succeeds and installs pure Python.
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -42,12 +43,15 @@ while trap.t_s < 26.0:
 print(trapped)
 print(hashlib.sha256(repr(trap.states).encode()).hexdigest())
 """
-TICK_MODULES = {
-    "vehicle_sim/formation/law",
-    "vehicle_sim/formation/trap",
-    "vehicle_sim/onboard",
-    "world/contacts",
-}
+
+
+def _tick_modules() -> list[str]:
+    """setup.py's TICK_MODULES (read from its text: importing it runs setup())."""
+    block = re.search(r"^TICK_MODULES = \(([^)]*)\)", (ROOT / "setup.py").read_text(), re.M)
+    assert block is not None, "setup.py's TICK_MODULES moved"
+    return [m.removesuffix(".py") for m in re.findall(r'"([^"]+)"', block.group(1))]
+
+
 PIP_WHEEL = [sys.executable, "-m", "pip", "wheel", "--no-build-isolation", "--no-deps", "-q"]
 IGNORE = shutil.ignore_patterns(".git", "build", "*.egg-info", "__pycache__", "runs", "test-*")
 
@@ -88,9 +92,13 @@ def _fly(path: Path, tmp: Path) -> list[str]:
 def test_compiled_flight_core_gives_the_pure_floats_bit_for_bit(tmp_path: Path) -> None:
     site = _wheel(tmp_path, dict(os.environ))
     compiled = sorted(p.name.split(".")[0] for p in (site / "vehicle_sim" / "core").glob("*.so"))
-    core = sorted(p.stem for p in (ROOT / "vehicle_sim" / "core").glob("*.py") if p.stem != "__init__")
+    core = sorted(
+        p.stem for p in (ROOT / "vehicle_sim" / "core").glob("*.py") if p.stem != "__init__"
+    )
     assert compiled == core and {"control", "dynamics", "rotation"} <= set(compiled)
-    for module in TICK_MODULES:
+    modules = _tick_modules()
+    assert {"vehicle_sim/onboard", "world/contacts"} <= set(modules)
+    for module in modules:
         assert list(site.glob(f"{module}.*.so")), f"{module} not compiled"
     build, digest, trapped, trap_digest = _fly(site, tmp_path)
     pure_build, pure_digest, pure_trapped, pure_trap_digest = _fly(ROOT, tmp_path)
