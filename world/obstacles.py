@@ -339,10 +339,12 @@ class Obstacle:
         """Convex within CONVEX_TOLERANCE_M (MeshDistance.concavity_depth_m): its
         nearest point alone bounds it; else the safety filter probes it for more.
         Found on the first call (`prepared`)."""
-        if self._convex is None:
+        convex = self._convex
+        if convex is None:
             depth_m = self.distance.concavity_depth_m(enough_m=CONVEX_TOLERANCE_M)
-            object.__setattr__(self, "_convex", depth_m <= CONVEX_TOLERANCE_M)
-        return self._convex
+            convex = depth_m <= CONVEX_TOLERANCE_M
+            object.__setattr__(self, "_convex", convex)
+        return convex
 
     def prepared(self) -> Obstacle:
         """This obstacle, with what the control tick asks found now (`convex`)."""
