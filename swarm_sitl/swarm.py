@@ -11,8 +11,11 @@ returns a `Recording` at `record_hz`; writing files is the runner's job.
 
 from __future__ import annotations
 
+import gc
 import math
-from collections.abc import Callable
+from array import array
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,7 +23,6 @@ import numpy as np
 from results.trajectory import Trajectory
 from vehicle_sim.autopilot.modes import AutopilotParams, AutopilotState, Mode, initial_autopilot
 from vehicle_sim.core.dynamics import landed_state
-from vehicle_sim.core.rotation import Vec3
 from vehicle_sim.core.vehicle import initial_vehicle_state
 from vehicle_sim.formation.law import AgentState, LeaderState
 from vehicle_sim.onboard import (
@@ -113,49 +115,63 @@ class SwarmSim:
         self.tick += 1
 
 
+def _floats() -> array[float]:
+    return array("d")
+
+
 @dataclass
 class Recording:
-    """The vehicles' samples of a run; `trajectory` makes the typed Trajectory
-    (results.trajectory) of them, with the scenario's world at the same times."""
+    """The vehicles' samples of a run, flat in sample-major order (sample, vehicle,
+    component); `trajectory` makes the typed Trajectory (results.trajectory) of
+    them, with the scenario's world at the same times. Flat buffers of floats, not
+    lists of tuples: nothing for the cyclic collector to walk, and numpy reads
+    them in one copy."""
 
-    t: list[float] = field(default_factory=list)
-    pos: list[list[Vec3]] = field(default_factory=list)
-    vel: list[list[Vec3]] = field(default_factory=list)
-    q: list[list[tuple[float, float, float, float]]] = field(default_factory=list)
-    rotor: list[list[tuple[float, float, float, float]]] = field(default_factory=list)
-    agent: list[list[Vec3]] = field(default_factory=list)
-    flags: list[list[int]] = field(default_factory=list)
-    dist_hat: list[list[Vec3]] = field(default_factory=list)
+    t: array[float] = field(default_factory=_floats)
+    pos: array[float] = field(default_factory=_floats)
+    vel: array[float] = field(default_factory=_floats)
+    q: array[float] = field(default_factory=_floats)
+    rotor: array[float] = field(default_factory=_floats)
+    agent: array[float] = field(default_factory=_floats)
+    flags: array[int] = field(default_factory=lambda: array("q"))
+    dist_hat: array[float] = field(default_factory=_floats)
     trap_reasons: dict[int, str] = field(default_factory=dict)
     """Vehicle index -> the last reason given for a trap without a full path."""
 
     def sample(self, sim: SwarmSim, infos: list[TickInfo] | None) -> None:
         self.t.append(sim.t_s)
-        self.pos.append([s.vehicle.body.pos_enu_m for s in sim.states])
-        self.vel.append([s.vehicle.body.vel_enu_mps for s in sim.states])
-        self.q.append([s.vehicle.body.q_wxyz for s in sim.states])
-        self.rotor.append([s.vehicle.body.rotor_radps for s in sim.states])
-        self.agent.append([s.agent.pos_enu_m for s in sim.states])
-        self.flags.append(
-            [form_avd(i) for i in infos] if infos else [0] * len(sim.states)
-        )
-        self.dist_hat.append([s.vehicle.position.dist_hat_mps2 for s in sim.states])
+        bodies = [s.vehicle.body for s in sim.states]
+        for b in bodies:
+            self.pos.extend(b.pos_enu_m)
+            self.vel.extend(b.vel_enu_mps)
+            self.q.extend(b.q_wxyz)
+            self.rotor.extend(b.rotor_radps)
+        for s in sim.states:
+            self.agent.extend(s.agent.pos_enu_m)
+            self.dist_hat.extend(s.vehicle.position.dist_hat_mps2)
+        self.flags.extend([form_avd(i) for i in infos] if infos else [0] * len(sim.states))
         for k, info in enumerate(infos or ()):
             if info.trap_reason:
                 self.trap_reasons[k] = info.trap_reason
 
     def trajectory(self, scn: Scenario) -> Trajectory:
+        n_t, n = len(self.t), scn.n_vehicles
+
+        def arr(buf: array[float], width: int) -> np.ndarray:
+            # a copy: a view would lock the buffer against further samples
+            return np.frombuffer(buf, dtype=float).reshape(n_t, n, width).copy()
+
         return Trajectory.build(
             scn,
-            self.t,
-            range(1, scn.n_vehicles + 1),
-            np.asarray(self.pos, dtype=float),
-            np.asarray(self.vel, dtype=float),
-            np.asarray(self.q, dtype=float),
-            np.asarray(self.flags, dtype=np.int64),
-            np.asarray(self.dist_hat, dtype=float),
-            agent_pos_enu_m=np.asarray(self.agent, dtype=float),
-            rotor_radps=np.asarray(self.rotor, dtype=float),
+            np.frombuffer(self.t, dtype=float).copy(),
+            range(1, n + 1),
+            arr(self.pos, 3),
+            arr(self.vel, 3),
+            arr(self.q, 4),
+            np.frombuffer(self.flags, dtype=np.int64).reshape(n_t, n).copy(),
+            arr(self.dist_hat, 3),
+            agent_pos_enu_m=arr(self.agent, 3),
+            rotor_radps=arr(self.rotor, 4),
         )
 
 
@@ -176,6 +192,33 @@ def simulate(
     n_ticks = round((scn.duration_s if duration_s is None else duration_s) * rates.control_hz)
     rec = Recording()
     rec.sample(sim, None)
+    with _no_cycle_collection():
+        _fly(sim, rec, n_ticks, every, progress)
+    return rec
+
+
+@contextmanager
+def _no_cycle_collection() -> Iterator[None]:
+    """The cyclic garbage collector off for a flight: a tick allocates thousands
+    of short-lived tuples and makes no reference cycle (a flight with it off
+    leaves nothing for gc.collect()), while each of its passes walks the growing
+    recording (5 to 10 % of a flight's time)."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def _fly(
+    sim: SwarmSim,
+    rec: Recording,
+    n_ticks: int,
+    every: int,
+    progress: Callable[[float], None] | None,
+) -> None:
     pending: list[list[TickInfo]] = []
     for k in range(n_ticks):
         sim.step()
@@ -199,4 +242,3 @@ def simulate(
             pending = []
             if progress is not None:
                 progress(sim.t_s)
-    return rec

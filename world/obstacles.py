@@ -20,6 +20,10 @@ angle-weighted pseudo-normal of the closest feature (Baerentzen and Aanaes 2005)
 the closest face, edge or vertex of that triangle is classified from the query
 point with Ericson's Voronoi-region test, which also gives the exact closest point.
 
+Meshes of at most ``world.triangles.SCAN_MAX_FACES`` faces (the generated walls,
+cups, gates and boxes) skip fcl: a compiled scan of every face finds the nearest one
+several times faster than python-fcl's call overhead (`swarm-sitl bench obstacles`).
+
 fcl quirks handled here: ``DistanceResult`` keeps the minimum over all calls made
 with it, so it is reset before every call; ``nearest_points`` are in each object's
 local frame (the sphere side is its centre, hence ``[0, 0, 0]``); when the query
@@ -39,6 +43,8 @@ from dataclasses import dataclass, field
 import fcl
 import numpy as np
 import trimesh
+
+from world.triangles import SCAN_MAX_FACES, closest_on_face, nearest_face_scan
 
 Vec3 = tuple[float, float, float]
 
@@ -115,7 +121,14 @@ class MeshDistance:
 
     Not thread-safe: the fcl query objects are reused by every call."""
 
-    def __init__(self, vertices_m: np.ndarray, faces: np.ndarray) -> None:
+    scans: bool
+    """Whether the nearest face is found by a scan of every face (else fcl)."""
+
+    def __init__(
+        self, vertices_m: np.ndarray, faces: np.ndarray, scan: bool | None = None
+    ) -> None:
+        """`scan`: find the nearest face by scanning every face (world.triangles)
+        rather than with fcl's tree; None: for meshes of at most SCAN_MAX_FACES."""
         mesh = _validated_mesh(vertices_m, faces)
         self.vertices_m: np.ndarray = np.array(mesh.vertices, dtype=np.float64)
         self.faces: np.ndarray = np.array(mesh.faces, dtype=np.int64)
@@ -124,25 +137,40 @@ class MeshDistance:
         self.volume_m3: float = float(mesh.volume)
         cx, cy, cz = (float(c) for c in mesh.center_mass)
         self.centroid_body_m: Vec3 = (cx, cy, cz)
-        # per face, the table's row as Python floats: indexing a list costs a
-        # fraction of a numpy row's .tolist() in the per-tick query
-        self._rows: list[list[float]] = _face_table(mesh).tolist()
         self._n_faces = len(self.faces)
+        self.scans = self._n_faces <= SCAN_MAX_FACES if scan is None else scan
         lo, hi = self.vertices_m.min(axis=0), self.vertices_m.max(axis=0)
         self.box_lo_m: Vec3 = (float(lo[0]), float(lo[1]), float(lo[2]))
         self.box_hi_m: Vec3 = (float(hi[0]), float(hi[1]), float(hi[2]))
         """The mesh's axis-aligned bounding box in the body frame [m]."""
-        bvh = fcl.BVHModel()  # python-fcl's BVHModel is BVHModel<OBBRSS>
-        bvh.beginModel(len(self.vertices_m), self._n_faces)
-        bvh.addSubModel(self.vertices_m, self.faces)
-        bvh.endModel()
-        # Both objects are reused across calls; the mesh stays at the identity pose so
-        # that fcl's body-frame conventions never matter.
-        self._mesh_obj = fcl.CollisionObject(bvh, fcl.Transform())
-        self._point_obj = fcl.CollisionObject(fcl.Sphere(0.0), fcl.Transform())
-        self._request = fcl.DistanceRequest(enable_nearest_points=False)
-        self._result = fcl.DistanceResult()
+        self._unbuilt: trimesh.Trimesh | None = mesh
+        """The mesh, until the first query builds what queries need (`_build`)."""
+        self._rows: list[list[float]] = []
         self._pos = np.zeros(3)
+
+    def _build(self) -> None:
+        """The face table and, unless the mesh is scanned, fcl's tree: built by the
+        first query, so that a mesh that is never queried (most of the world
+        generator's rejected candidates are too far from everything) costs only
+        its validation."""
+        mesh = self._unbuilt
+        if mesh is None:
+            return
+        # per face, the table's row as Python floats: indexing a list costs a
+        # fraction of a numpy row's .tolist() in the per-tick query
+        self._rows = _face_table(mesh).tolist()
+        if not self.scans:
+            bvh = fcl.BVHModel()  # python-fcl's BVHModel is BVHModel<OBBRSS>
+            bvh.beginModel(len(self.vertices_m), self._n_faces)
+            bvh.addSubModel(self.vertices_m, self.faces)
+            bvh.endModel()
+            # Both objects are reused across calls; the mesh stays at the identity
+            # pose so that fcl's body-frame conventions never matter.
+            self._mesh_obj = fcl.CollisionObject(bvh, fcl.Transform())
+            self._point_obj = fcl.CollisionObject(fcl.Sphere(0.0), fcl.Transform())
+            self._request = fcl.DistanceRequest(enable_nearest_points=False)
+            self._result = fcl.DistanceResult()
+        self._unbuilt = None
 
     @property
     def n_faces(self) -> int:
@@ -176,19 +204,25 @@ class MeshDistance:
         return math.sqrt(dx * dx + dy * dy + dz * dz)
 
     def nearest_face(self, x: float, y: float, z: float) -> int:
-        """Index of a face holding a nearest surface point to body-frame (x, y, z)."""
-        pos = self._pos
-        pos[0] = x
-        pos[1] = y
-        pos[2] = z
-        self._point_obj.setTranslation(pos)
-        result = self._result
-        result.min_distance = _FLT_MAX  # fcl only overwrites a result with a smaller minimum
-        result.b1 = -1
-        fcl.distance(self._mesh_obj, self._point_obj, self._request, result)
-        face = result.b1
+        """Index of a face holding a nearest surface point to body-frame (x, y, z):
+        a scan of every face for a small mesh (world.triangles), fcl's tree else."""
+        if self._unbuilt is not None:
+            self._build()
+        if self.scans:
+            face = nearest_face_scan(self._rows, x, y, z)
+        else:
+            pos = self._pos
+            pos[0] = x
+            pos[1] = y
+            pos[2] = z
+            self._point_obj.setTranslation(pos)
+            result = self._result
+            result.min_distance = _FLT_MAX  # fcl only overwrites a smaller minimum
+            result.b1 = -1
+            fcl.distance(self._mesh_obj, self._point_obj, self._request, result)
+            face = result.b1
         if not 0 <= face < self._n_faces:
-            raise RuntimeError(f"fcl returned no valid nearest triangle (b1={face})")
+            raise RuntimeError(f"no valid nearest triangle to ({x}, {y}, {z}) (face {face})")
         return face
 
     def nearest(self, x: float, y: float, z: float) -> tuple[Vec3, float]:
@@ -199,46 +233,10 @@ class MeshDistance:
         """(closest point of triangle `face`, distance in m, signed by that
         triangle's pseudo-normals) for body-frame (x, y, z). The sign tells inside
         from outside only when `face` holds a nearest point of the whole mesh."""
-        row = self._rows[face]
-        (ax, ay, az, abx, aby, abz, acx, acy, acz, ab_ab, ab_ac, ac_ac) = row[:12]
-        # Ericson, Real-Time Collision Detection 5.1.5, with ab = b - a, ac = c - a and
-        # d3..d6 rewritten from d1, d2 and the precomputed dot products.
-        px, py, pz = x - ax, y - ay, z - az
-        d1 = abx * px + aby * py + abz * pz
-        d2 = acx * px + acy * py + acz * pz
-        d3, d4, d5, d6 = d1 - ab_ab, d2 - ab_ac, d1 - ab_ac, d2 - ac_ac
-        # k: offset of the feature's pseudo-normal after the corner's 12 numbers (face 0, edges ab 3,
-        # bc 6, ca 9, vertices a 12, b 15, c 18, see _face_table); (u, v): closest point
-        # a + u * ab + v * ac; s: the feature's vertex used as origin (0 a, 1 b, 2 c).
-        if d1 <= 0.0 and d2 <= 0.0:
-            k, u, v, s = 12, 0.0, 0.0, 0
-        elif d3 >= 0.0 and d4 <= d3:
-            k, u, v, s = 15, 1.0, 0.0, 1
-        elif (vc := d1 * d4 - d3 * d2) <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
-            k, u, v, s = 3, d1 / (d1 - d3), 0.0, 0
-        elif d6 >= 0.0 and d5 <= d6:
-            k, u, v, s = 18, 0.0, 1.0, 2
-        elif (vb := d5 * d2 - d1 * d6) <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
-            k, u, v, s = 9, 0.0, d2 / (d2 - d6), 0
-        elif (va := d3 * d6 - d5 * d4) <= 0.0 and d4 - d3 >= 0.0 and d5 - d6 >= 0.0:
-            t = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-            k, u, v, s = 6, 1.0 - t, t, 1
-        else:
-            inv = 1.0 / (va + vb + vc)
-            k, u, v, s = 0, vb * inv, vc * inv, 0
-        qx = ax + u * abx + v * acx
-        qy = ay + u * aby + v * acy
-        qz = az + u * abz + v * acz
-        dist = math.sqrt((x - qx) ** 2 + (y - qy) ** 2 + (z - qz) ** 2)
-        # The pseudo-normal is orthogonal to its edge (or sits on its vertex), so any
-        # point of the feature works as origin: a, b or c.
-        if s == 1:
-            px, py, pz = px - abx, py - aby, pz - abz
-        elif s == 2:
-            px, py, pz = px - acx, py - acy, pz - acz
-        k += 12  # the pseudo-normals follow the 12 numbers of the corner
-        side = px * row[k] + py * row[k + 1] + pz * row[k + 2]
-        return (qx, qy, qz), (dist if side >= 0.0 else -dist)
+        if self._unbuilt is not None:
+            self._build()
+        qx, qy, qz, signed_m = closest_on_face(self._rows[face], x, y, z)
+        return (qx, qy, qz), signed_m
 
 
 def brute_force_nearest(

@@ -114,12 +114,14 @@ def _check(distance: MeshDistance, vertices: np.ndarray, faces: np.ndarray, p: n
 
 
 def _check_many(mesh: trimesh.Trimesh, seed: int) -> None:
-    distance = MeshDistance(mesh.vertices, mesh.faces)
-    refs = [
-        _check(distance, mesh.vertices, mesh.faces, p)
-        for p in _query_points(mesh, np.random.default_rng(seed))
-    ]
-    assert sum(r < -1e-3 for r in refs) >= 5 and sum(r > 1e-3 for r in refs) >= 5
+    for scan in (False, True):  # fcl's tree, and the scan of every face
+        distance = MeshDistance(mesh.vertices, mesh.faces, scan=scan)
+        assert distance.scans is scan
+        refs = [
+            _check(distance, mesh.vertices, mesh.faces, p)
+            for p in _query_points(mesh, np.random.default_rng(seed))
+        ]
+        assert sum(r < -1e-3 for r in refs) >= 5 and sum(r > 1e-3 for r in refs) >= 5
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -141,7 +143,11 @@ def test_nearest_matches_brute_force_on_shipped_meshes(file_name: str) -> None:
     _check_many(_load(MESH_DIR / file_name), 11)
 
 
-_SHARP = [(m, MeshDistance(m.vertices, m.faces)) for m in (_l_prism(), _spiky_star())]
+_SHARP = [
+    (m, MeshDistance(m.vertices, m.faces, scan=scan))
+    for m in (_l_prism(), _spiky_star())
+    for scan in (False, True)
+]
 
 
 @settings(max_examples=200, deadline=None)
@@ -157,10 +163,11 @@ def test_sharp_meshes_property_any_point(
     _check(distance, mesh.vertices, mesh.faces, np.array(p, dtype=float))
 
 
-def test_points_exactly_on_the_surface_give_zero() -> None:
+@pytest.mark.parametrize("scan", [False, True])
+def test_points_exactly_on_the_surface_give_zero(scan: bool) -> None:
     # fcl reports a contact there and returns garbage points; b1 must still be used.
     box = trimesh.creation.box(extents=(2.0, 2.0, 2.0))
-    distance = MeshDistance(box.vertices, box.faces)
+    distance = MeshDistance(box.vertices, box.faces, scan=scan)
     for p in [(1.0, 0.3, 0.2), (1.0, 1.0, 1.0), (-1.0, 0.0, 1.0), (0.0, 0.0, -1.0)]:
         point, signed = distance.nearest(*p)
         assert signed == pytest.approx(0.0, abs=1e-12)
@@ -171,7 +178,7 @@ def test_points_exactly_on_the_surface_give_zero() -> None:
 def test_fcl_result_is_not_stale_after_a_closer_query() -> None:
     # python-fcl keeps the smallest distance ever seen in a reused DistanceResult.
     box = trimesh.creation.box(extents=(2.0, 2.0, 2.0))
-    distance = MeshDistance(box.vertices, box.faces)
+    distance = MeshDistance(box.vertices, box.faces, scan=False)
     assert distance.nearest(1.1, 0.0, 0.0)[1] == pytest.approx(0.1)
     point, signed = distance.nearest(0.0, -7.0, 0.0)
     assert signed == pytest.approx(6.0)
@@ -335,3 +342,45 @@ def test_bench_nearest_query_reports_positive_costs() -> None:
     for key in ("nearest_median_us", "nearest_p99_us", "trimesh_median_us", "band_median_us"):
         assert 0.0 < row[key] < 1e6
     assert row["nearest_p99_us"] >= row["nearest_median_us"]
+
+
+def _generated_shapes() -> list[tuple[np.ndarray, np.ndarray]]:
+    from world import shapes
+
+    return [
+        shapes.wall(4.0, 0.4, 3.0),
+        shapes.u_cup(3.0, 4.0, 0.4, 3.0),
+        shapes.gate(5.0, 1.5, 0.4, 3.0),
+        shapes.prism(shapes.rectangle(0.0, 0.0, 1.0, 1.0), -1.0, 1.0),
+    ]
+
+
+_SCANNED = [
+    (MeshDistance(v, f), MeshDistance(v, f, scan=False)) for v, f in _generated_shapes()
+]
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.sampled_from(_SCANNED),
+    # width=16 floats land exactly on faces, edges and corners (ties between faces)
+    st.tuples(*[st.floats(-4.0, 4.0, allow_nan=False, width=16) for _ in range(3)]),
+)
+def test_the_scan_agrees_with_fcl_on_the_generated_shapes(
+    pair: tuple[MeshDistance, MeshDistance], p: tuple[float, float, float]
+) -> None:
+    scanned, tree = pair
+    assert scanned.scans and not tree.scans  # the generated shapes are scanned by default
+    point, signed = scanned.nearest(*p)
+    tree_point, tree_signed = tree.nearest(*p)
+    assert signed == pytest.approx(tree_signed, abs=1e-12)
+    # either the same point, or another one as near (p equidistant from two faces)
+    assert math.dist(point, p) == pytest.approx(abs(tree_signed), abs=1e-12)
+    if math.dist(point, tree_point) > 1e-9:
+        assert abs(scanned.nearest(*point)[1]) <= 1e-12
+
+
+def test_large_meshes_keep_fcl() -> None:
+    sphere = trimesh.creation.icosphere(subdivisions=2)  # 320 faces
+    assert not MeshDistance(sphere.vertices, sphere.faces).scans
+    assert MeshDistance(sphere.vertices, sphere.faces, scan=True).scans

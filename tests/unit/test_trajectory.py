@@ -111,3 +111,25 @@ def test_a_figure_the_run_cannot_measure_is_left_out_not_null(
     d = compute_metrics(Trajectory.load(tmp_path / "gcs.npz")).as_dict()
     assert "max_tracker_error_m" not in d
     assert all(v is not None for v in d.values())
+
+
+def test_a_flight_makes_no_reference_cycle_and_restores_the_collector() -> None:
+    # simulate turns the cyclic collector off while it flies (swarm._no_cycle_collection):
+    # right only while a flight leaves nothing that only the collector could free
+    import gc
+
+    scn = load_scenario("paper-dynamic")
+    gc.collect()
+    gc.disable()
+    try:
+        rec = simulate(scn, "proposed", duration_s=1.0)
+        assert len(rec.t) == 51
+        assert gc.collect() == 0
+    finally:
+        gc.enable()
+    simulate(scn, "apf", duration_s=0.2)
+    assert gc.isenabled()
+    gc.disable()
+    simulate(scn, "proposed", duration_s=0.2)
+    assert not gc.isenabled()  # a caller's choice is left as it was
+    gc.enable()
