@@ -5,7 +5,8 @@ the agent states of the others at t_k (a snapshot taken before anyone moves),
 then all advance to t_{k+1}. That is exactly what the lockstep multi-process
 run delivers over zenoh, so the two agree sample for sample.
 
-`SwarmSim` is pure (no files, no clock): `simulate` drives it for a scenario and
+`SwarmSim` is pure (no files, no clock; its tick is `vehicle_sim.onboard.fleet_tick`,
+compiled with the flight core): `simulate` drives it for a scenario and
 returns a `Recording` at `record_hz`; writing files is the runner's job.
 """
 
@@ -26,12 +27,12 @@ from vehicle_sim.core.dynamics import landed_state
 from vehicle_sim.core.vehicle import initial_vehicle_state
 from vehicle_sim.formation.law import AgentState, LeaderState
 from vehicle_sim.onboard import (
-    FormationInputs,
     OnboardState,
     TickInfo,
+    fleet_tick,
     form_avd,
+    merged_infos,
     onboard_config,
-    vehicle_tick,
 )
 from world.scenario import Scenario
 
@@ -87,31 +88,18 @@ class SwarmSim:
     def step(self) -> None:
         scn = self.scenario
         t = self.t_s
-        leader = self.leader_at(t)
-        offsets = scn.schedule.offsets_at(t)
-        agents = [s.agent for s in self.states]
-        positions = [a.pos_enu_m for a in agents]
-        velocities = [a.vel_enu_mps for a in agents]
-        trapped = [s.trap.trapped for s in self.states]
-        anyone_trapped = any(trapped)  # else no per-neighbour flags at all
-        new_states, new_aps, infos = [], [], []
-        for i, st in enumerate(self.states):
-            inputs = FormationInputs(
-                offsets[i],
-                leader,
-                scn.topology.leader_weights[i],
-                [(w, agents[j], offsets[j]) for j, w in self._neigh[i]],
-                positions[:i] + positions[i + 1 :],
-                velocities[:i] + velocities[i + 1 :],
-                [trapped[j] for j, _ in self._neigh[i]] if anyone_trapped else (),
-            )
-            nxt, ap, info = vehicle_tick(
-                st, self.autopilots[i], t, inputs, scn.obstacles, self.cfg, self.ap_params
-            )
-            new_states.append(nxt)
-            new_aps.append(ap)
-            infos.append(info)
-        self.states, self.autopilots, self.infos = new_states, new_aps, infos
+        self.states, self.autopilots, self.infos = fleet_tick(
+            self.states,
+            self.autopilots,
+            t,
+            self.leader_at(t),
+            scn.schedule.offsets_at(t),
+            scn.topology.leader_weights,
+            self._neigh,
+            scn.obstacles,
+            self.cfg,
+            self.ap_params,
+        )
         self.tick += 1
 
 
@@ -225,19 +213,7 @@ def _fly(
         pending.append(sim.infos)
         if (k + 1) % every == 0:
             # a sample at t shows whether any tick since the last sample was avoiding
-            merged = [
-                TickInfo(
-                    sim.infos[i].accel_cmd_enu_mps2,
-                    any(p[i].avoiding for p in pending),
-                    any(p[i].prohibited_vehicle for p in pending),
-                    any(p[i].prohibited_obstacle for p in pending),
-                    any(p[i].safety_active for p in pending),
-                    any(p[i].infeasible for p in pending),
-                    any(p[i].trapped for p in pending),
-                    next((p[i].trap_reason for p in reversed(pending) if p[i].trap_reason), ""),
-                )
-                for i in range(len(sim.states))
-            ]
+            merged = merged_infos(pending)
             rec.sample(sim, merged)
             pending = []
             if progress is not None:

@@ -388,3 +388,80 @@ def vehicle_tick(
     )
     agent = AgentState(vehicle.body.pos_enu_m, vehicle.body.vel_enu_mps)
     return OnboardState(vehicle, agent), ap, TickInfo((0.0, 0.0, 0.0), False, False, False)
+
+
+def fleet_tick(
+    states: Sequence[OnboardState],
+    autopilots: Sequence[AutopilotState],
+    t_s: float,
+    leader: LeaderState,
+    offsets: Sequence[Vec3],
+    leader_weights: Sequence[float],
+    in_neighbours: Sequence[Sequence[tuple[int, float]]],
+    obstacles: Sequence[Obstacle],
+    cfg: OnboardConfig,
+    ap_params: AutopilotParams,
+) -> tuple[list[OnboardState], list[AutopilotState], list[TickInfo]]:
+    """Every vehicle of a swarm flown in one process, one control tick at t_s: each
+    sees the leader and the others' agents as they were at t_s (one snapshot
+    before anyone moves), which is what the lockstep multi-process run delivers
+    over zenoh. `in_neighbours[i]`: (index, weight) of each vehicle i hears."""
+    agents = [s.agent for s in states]
+    positions = [a.pos_enu_m for a in agents]
+    velocities = [a.vel_enu_mps for a in agents]
+    trapped = [s.trap.trapped for s in states]
+    anyone_trapped = any(trapped)  # else no per-neighbour flags at all
+    new_states: list[OnboardState] = []
+    new_aps: list[AutopilotState] = []
+    infos: list[TickInfo] = []
+    for i in range(len(states)):
+        heard = in_neighbours[i]
+        inputs = FormationInputs(
+            offsets[i],
+            leader,
+            leader_weights[i],
+            [(w, agents[j], offsets[j]) for j, w in heard],
+            positions[:i] + positions[i + 1 :],
+            velocities[:i] + velocities[i + 1 :],
+            [trapped[j] for j, _ in heard] if anyone_trapped else [],
+        )
+        nxt, ap, info = vehicle_tick(
+            states[i], autopilots[i], t_s, inputs, obstacles, cfg, ap_params
+        )
+        new_states.append(nxt)
+        new_aps.append(ap)
+        infos.append(info)
+    return new_states, new_aps, infos
+
+
+def merged_infos(ticks: Sequence[Sequence[TickInfo]]) -> list[TickInfo]:
+    """Per vehicle, the infos of several ticks (oldest first) as one: the last
+    command, each flag set if it was set in any tick, the last trap reason given."""
+    last = ticks[-1]
+    out: list[TickInfo] = []
+    for i in range(len(last)):
+        avoiding = near_vehicle = near_obstacle = active = infeasible = trapped = False
+        reason = ""
+        for tick in ticks:
+            info = tick[i]
+            avoiding = avoiding or info.avoiding
+            near_vehicle = near_vehicle or info.prohibited_vehicle
+            near_obstacle = near_obstacle or info.prohibited_obstacle
+            active = active or info.safety_active
+            infeasible = infeasible or info.infeasible
+            trapped = trapped or info.trapped
+            if info.trap_reason:
+                reason = info.trap_reason
+        out.append(
+            TickInfo(
+                last[i].accel_cmd_enu_mps2,
+                avoiding,
+                near_vehicle,
+                near_obstacle,
+                active,
+                infeasible,
+                trapped,
+                reason,
+            )
+        )
+    return out

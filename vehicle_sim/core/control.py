@@ -40,6 +40,7 @@ import functools
 import math
 from typing import NamedTuple
 
+from vehicle_sim.core.dynamics import TUPLE_NEW as _TUPLE_NEW
 from vehicle_sim.core.params import GRAVITY_MPS2, AirframeParams, AttitudeGains, PositionGains
 from vehicle_sim.core.rotation import Quat, Vec3, euler_zyx_from_quat, wrap_pi
 
@@ -294,4 +295,6 @@ def attitude_control(
             _clip(dhy + lam * e4y, ld),
             _clip(dhz + lam * e4z, ld),
         )
-    return torque, AttitudeState(new_tf, new_of, new_i, new_d)
+    # tuple.__new__, not AttitudeState(...): see dynamics.step_semi_implicit
+    att: AttitudeState = _TUPLE_NEW(AttitudeState, (new_tf, new_of, new_i, new_d))
+    return torque, att

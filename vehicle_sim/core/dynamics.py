@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 from vehicle_sim.core.params import GRAVITY_MPS2, AirframeParams
 from vehicle_sim.core.rotation import (
@@ -33,6 +33,10 @@ from vehicle_sim.core.rotation import (
 )
 
 Vec4 = tuple[float, float, float, float]
+
+
+TUPLE_NEW: Final = tuple.__new__
+"""Builds a NamedTuple from a tuple of its fields, in order (the hot paths)."""
 
 
 class RigidBodyState(NamedTuple):
@@ -279,7 +283,11 @@ def step_semi_implicit(
     vz += dt_s * (u_m * (1.0 - 2.0 * (qx * qx + qy * qy)) - GRAVITY_MPS2 + daz)
     x, y, z = st.pos_enu_m
     pos = (x + dt_s * vx, y + dt_s * vy, z + dt_s * vz)
-    nxt = RigidBodyState(pos, (vx, vy, vz), qn, omega, (w1, w2, w3, w4), False)
+    # tuple.__new__, not RigidBodyState(...): the NamedTuple's own __new__ is a
+    # Python-level function, slow to call from compiled code five times a tick
+    nxt: RigidBodyState = TUPLE_NEW(
+        RigidBodyState, (pos, (vx, vy, vz), qn, omega, (w1, w2, w3, w4), False)
+    )
     if pos[2] > 0.0:
         return nxt
     return _ground_contact(nxt, air, dist_acc_enu_mps2)
