@@ -21,7 +21,7 @@ from rich.console import Console
 from rich.table import Table
 
 from swarm_sitl.bench import machine_description
-from swarm_sitl.bench.obstacles import bench_nearest_query
+from swarm_sitl.bench.obstacles import bench_nearest_query, bench_scan_vs_tree
 from swarm_sitl.swarm import simulate
 from world.scenario import load_scenario
 
@@ -107,6 +107,20 @@ def bench_core(quick: bool = False, console: Console | None = None) -> dict[str,
         )
     con.print(q)
     results["nearest_query"] = rows
+    g = Table(title="the generated shapes: a scan of every face against fcl's tree")
+    for col in ("shape", "faces", "scan us", "fcl us", "speed-up"):
+        g.add_column(col, justify="right")
+    scans = bench_scan_vs_tree(n_queries=500 if quick else 5000, rounds=1 if quick else 3)
+    for shape in scans:
+        g.add_row(
+            str(shape["shape"]),
+            f"{shape['n_faces']:.0f}",
+            f"{shape['scan_us']:.2f}",
+            f"{shape['fcl_us']:.2f}",
+            f"{shape['fcl_us'] / shape['scan_us']:.1f}x",
+        )
+    con.print(g)
+    results["scan_vs_tree"] = scans
     con.print(
         "Targets (issue 2): each paper scenario <= 5 s wall (>= 20x real time); "
         "nearest-point query < 20 us at 50,000 faces. Issue 16: the filtered run "

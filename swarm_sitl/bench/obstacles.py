@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import trimesh
@@ -51,6 +52,7 @@ def bench_nearest_query(
         mesh = warped_torus(n_faces, seed)
         t0 = time.perf_counter()
         distance = MeshDistance(mesh.vertices, mesh.faces)
+        distance.nearest(0.0, 0.0, 0.0)  # the tree is built by the first query
         build_s = time.perf_counter() - t0
         lo, hi = mesh.bounds
         points = rng.uniform(lo - 0.5, hi + 0.5, size=(n_queries, 3)).tolist()
@@ -95,6 +97,49 @@ def bench_nearest_query(
                 "trimesh_median_us": tm_med,
                 "trimesh_p99_us": tm_p99,
                 "n_trimesh_queries": float(n_trimesh),
+            }
+        )
+    return rows
+
+
+def generated_shapes() -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The sweep's generated obstacle shapes (world.shapes), at typical sizes."""
+    from world import shapes
+
+    return {
+        "wall": shapes.wall(4.0, 0.4, 3.0),
+        "cup": shapes.u_cup(3.0, 4.0, 0.4, 3.0),
+        "gate": shapes.gate(5.0, 1.6, 0.4, 3.0),
+        "box": shapes.prism(shapes.rectangle(0.0, 0.0, 1.0, 1.0), -1.0, 1.0),
+    }
+
+
+def bench_scan_vs_tree(
+    n_queries: int = 5000, rounds: int = 3, seed: int = 0
+) -> list[dict[str, Any]]:
+    """Per generated shape: microseconds per MeshDistance.nearest with the scan of
+    every face (world.triangles, the default for these) and with fcl's tree, on
+    points within 1 m of the bounding box; the fastest of `rounds` interleaved."""
+    rng = np.random.default_rng(seed)
+    rows: list[dict[str, Any]] = []
+    for name, (vertices, faces) in generated_shapes().items():
+        scan = MeshDistance(vertices, faces, scan=True)
+        tree = MeshDistance(vertices, faces, scan=False)
+        lo, hi = scan.box_lo_m, scan.box_hi_m
+        points = rng.uniform(np.array(lo) - 1.0, np.array(hi) + 1.0, (n_queries, 3)).tolist()
+        best = {"scan": np.inf, "fcl": np.inf}
+        for _ in range(rounds):
+            for label, md in (("scan", scan), ("fcl", tree)):
+                t0 = time.perf_counter()
+                for x, y, z in points:
+                    md.nearest(x, y, z)
+                best[label] = min(best[label], (time.perf_counter() - t0) / n_queries)
+        rows.append(
+            {
+                "shape": name,
+                "n_faces": float(scan.n_faces),
+                "scan_us": best["scan"] * 1e6,
+                "fcl_us": best["fcl"] * 1e6,
             }
         )
     return rows

@@ -15,6 +15,7 @@ import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from swarm_sitl.bench.obstacles import bench_scan_vs_tree, generated_shapes
 from world import obstacles
 from world.obstacles import (
     MeshDistance,
@@ -344,19 +345,8 @@ def test_bench_nearest_query_reports_positive_costs() -> None:
     assert row["nearest_p99_us"] >= row["nearest_median_us"]
 
 
-def _generated_shapes() -> list[tuple[np.ndarray, np.ndarray]]:
-    from world import shapes
-
-    return [
-        shapes.wall(4.0, 0.4, 3.0),
-        shapes.u_cup(3.0, 4.0, 0.4, 3.0),
-        shapes.gate(5.0, 1.5, 0.4, 3.0),
-        shapes.prism(shapes.rectangle(0.0, 0.0, 1.0, 1.0), -1.0, 1.0),
-    ]
-
-
 _SCANNED = [
-    (MeshDistance(v, f), MeshDistance(v, f, scan=False)) for v, f in _generated_shapes()
+    (MeshDistance(v, f), MeshDistance(v, f, scan=False)) for v, f in generated_shapes().values()
 ]
 
 
@@ -384,3 +374,11 @@ def test_large_meshes_keep_fcl() -> None:
     sphere = trimesh.creation.icosphere(subdivisions=2)  # 320 faces
     assert not MeshDistance(sphere.vertices, sphere.faces).scans
     assert MeshDistance(sphere.vertices, sphere.faces, scan=True).scans
+
+
+def test_bench_scan_vs_tree_reports_every_generated_shape() -> None:
+    rows = bench_scan_vs_tree(n_queries=30, rounds=1)
+    assert [r["shape"] for r in rows] == list(generated_shapes())
+    for r in rows:
+        assert r["n_faces"] <= obstacles.SCAN_MAX_FACES
+        assert 0.0 < r["scan_us"] < 1e6 and 0.0 < r["fcl_us"] < 1e6
