@@ -22,7 +22,7 @@ point with Ericson's Voronoi-region test, which also gives the exact closest poi
 
 Meshes of at most ``world.triangles.SCAN_MAX_FACES`` faces (the generated walls,
 cups, gates and boxes) skip fcl: a compiled scan of every face finds the nearest one
-several times faster than python-fcl's call overhead (`swarm-sitl bench obstacles`).
+several times faster than python-fcl's call overhead (`swarm-sitl bench core`).
 
 fcl quirks handled here: ``DistanceResult`` keeps the minimum over all calls made
 with it, so it is reset before every call; ``nearest_points`` are in each object's

@@ -8,8 +8,10 @@ and the vertex pseudo-normals (a, b, c), 33 numbers in the mesh's body frame [m]
 Why a scan. The generated shapes of the sweep's worlds (walls, cups, gates,
 boxes) have 12 to 28 faces. For them a compiled scan, which skips each face
 whose plane is already farther than the best face so far, answers in a fraction
-of python-fcl's call overhead (`swarm-sitl bench obstacles`); meshes with more
-faces than `SCAN_MAX_FACES` keep fcl's bounding-volume tree.
+of python-fcl's call overhead (`swarm-sitl bench core`: 3 to 5 times faster);
+meshes with more faces than `SCAN_MAX_FACES` keep fcl's bounding-volume tree.
+Interpreted (an editable install) the scan is about half as fast as fcl, and
+still used: both builds then fly the same numbers, float for float.
 """
 
 from __future__ import annotations

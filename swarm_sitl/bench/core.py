@@ -16,6 +16,7 @@ a third by its neighbours, and the fastest round is the one least disturbed.
 from __future__ import annotations
 
 import time
+from typing import Any
 
 from rich.console import Console
 from rich.table import Table
@@ -107,6 +108,17 @@ def bench_core(quick: bool = False, console: Console | None = None) -> dict[str,
         )
     con.print(q)
     results["nearest_query"] = rows
+    results["scan_vs_tree"] = _scan_table(con, quick)
+    con.print(
+        "Targets (issue 2): each paper scenario <= 5 s wall (>= 20x real time); "
+        "nearest-point query < 20 us at 50,000 faces. Issue 16: the filtered run "
+        "<= 1.3x the paper's law's wall time."
+    )
+    return results
+
+
+def _scan_table(con: Console, quick: bool) -> list[dict[str, Any]]:
+    """Print and return the scan-against-tree rows (swarm_sitl.bench.obstacles)."""
     g = Table(title="the generated shapes: a scan of every face against fcl's tree")
     for col in ("shape", "faces", "scan us", "fcl us", "speed-up"):
         g.add_column(col, justify="right")
@@ -120,10 +132,4 @@ def bench_core(quick: bool = False, console: Console | None = None) -> dict[str,
             f"{shape['fcl_us'] / shape['scan_us']:.1f}x",
         )
     con.print(g)
-    results["scan_vs_tree"] = scans
-    con.print(
-        "Targets (issue 2): each paper scenario <= 5 s wall (>= 20x real time); "
-        "nearest-point query < 20 us at 50,000 faces. Issue 16: the filtered run "
-        "<= 1.3x the paper's law's wall time."
-    )
-    return results
+    return scans
