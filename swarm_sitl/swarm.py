@@ -128,13 +128,12 @@ class Recording:
 
     def sample(self, sim: SwarmSim, infos: list[TickInfo] | None) -> None:
         self.t.append(sim.t_s)
-        bodies = [s.vehicle.body for s in sim.states]
-        for b in bodies:
+        for s in sim.states:
+            b = s.vehicle.body
             self.pos.extend(b.pos_enu_m)
             self.vel.extend(b.vel_enu_mps)
             self.q.extend(b.q_wxyz)
             self.rotor.extend(b.rotor_radps)
-        for s in sim.states:
             self.agent.extend(s.agent.pos_enu_m)
             self.dist_hat.extend(s.vehicle.position.dist_hat_mps2)
         self.flags.extend([form_avd(i) for i in infos] if infos else [0] * len(sim.states))

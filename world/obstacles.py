@@ -44,7 +44,7 @@ import fcl
 import numpy as np
 import trimesh
 
-from world.triangles import SCAN_MAX_FACES, closest_on_face, nearest_face_scan
+from world.triangles import SCAN_MAX_FACES, closest_on_face, nearest_scan
 
 Vec3 = tuple[float, float, float]
 
@@ -209,7 +209,7 @@ class MeshDistance:
         if self._unbuilt is not None:
             self._build()
         if self.scans:
-            face = nearest_face_scan(self._rows, x, y, z)
+            face = nearest_scan(self._rows, x, y, z)[0]
         else:
             pos = self._pos
             pos[0] = x
@@ -227,6 +227,12 @@ class MeshDistance:
 
     def nearest(self, x: float, y: float, z: float) -> tuple[Vec3, float]:
         """(nearest surface point, signed distance in m) for body-frame (x, y, z) in m."""
+        if self._unbuilt is not None:
+            self._build()
+        if self.scans:  # the scan has the point already
+            face, qx, qy, qz, signed_m = nearest_scan(self._rows, x, y, z)
+            if face >= 0:
+                return (qx, qy, qz), signed_m
         return self.closest_on_face(self.nearest_face(x, y, z), x, y, z)
 
     def closest_on_face(self, face: int, x: float, y: float, z: float) -> tuple[Vec3, float]:

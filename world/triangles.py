@@ -76,21 +76,26 @@ def closest_on_face(
     return qx, qy, qz, (dist if side >= 0.0 else -dist)
 
 
-def nearest_face_scan(rows: list[list[float]], x: float, y: float, z: float) -> int:
-    """Index of a face holding a nearest surface point to (x, y, z): the first face
-    of least distance, over every face (`rows` is not empty). A face whose plane
-    alone is farther than the best distance so far is skipped: the distance to a
-    triangle is at least the distance to its plane."""
+def nearest_scan(
+    rows: list[list[float]], x: float, y: float, z: float
+) -> tuple[int, float, float, float, float]:
+    """(face, closest point, signed distance in m) of a nearest surface point to
+    (x, y, z): the first face of least distance over every face, and its
+    `closest_on_face` (face -1 when no distance compares, a NaN point). A face
+    whose plane alone is farther than the best distance so far is skipped: the
+    distance to a triangle is at least the distance to its plane."""
     best = -1
     best_sq = math.inf
+    bx = by = bz = bs = math.nan
     for i in range(len(rows)):
         row = rows[i]
         plane = (x - row[0]) * row[12] + (y - row[1]) * row[13] + (z - row[2]) * row[14]
         if plane * plane > best_sq:
             continue
-        qx, qy, qz, _ = closest_on_face(row, x, y, z)
+        qx, qy, qz, signed_m = closest_on_face(row, x, y, z)
         ex, ey, ez = x - qx, y - qy, z - qz
         d_sq = ex * ex + ey * ey + ez * ez
         if d_sq < best_sq:
             best, best_sq = i, d_sq
-    return best
+            bx, by, bz, bs = qx, qy, qz, signed_m
+    return best, bx, by, bz, bs
