@@ -19,7 +19,14 @@ from protocol.run_modes import METHODS
 from vehicle_sim.autopilot import guards
 from vehicle_sim.autopilot import modes as autopilot
 from vehicle_sim.autopilot.modes import AutopilotParams, AutopilotState, Mode
-from vehicle_sim.core.barriers import SafetyParams, obstacle_reach_m, pair_reach_m, safe_accel
+from vehicle_sim.core.barriers import (
+    SafetyParams,
+    hold_time_s,
+    obstacle_reach_m,
+    pair_reach_m,
+    ramped,
+    safe_accel,
+)
 from vehicle_sim.core.control import Reference
 from vehicle_sim.core.params import VehicleParams
 from vehicle_sim.core.rotation import Vec3
@@ -80,6 +87,10 @@ class OnboardState(NamedTuple):
     agent: AgentState
     trap: TrapState = NOT_TRAPPED
     """The concave-trap monitor and escape path (vehicle_sim.formation.trap)."""
+    correction_enu_mps2: Vec3 = (0.0, 0.0, 0.0)
+    """What the safety filter (or the trap's escape) added to the law's
+    acceleration over the last tick; it turns at most at the jerk limit (zero
+    when nothing is near: the law's command then goes through unchanged)."""
 
 
 class TickInfo(NamedTuple):
@@ -155,14 +166,9 @@ def onboard_tick(
     dt = cfg.vehicle.rates.control_dt_s
     g, sp = cfg.formation, cfg.safety
     pos, vel = st.agent
-    reach = -1.0
-    if sp.enabled:
-        speed = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
-        reach = obstacle_reach_m(
-            speed + _fastest_surface_mps(obstacles), _clearance(cfg), g.accel_max_mps2, sp
-        )
-        if any(neighbours_trapped):  # a trapped neighbour drags no one
-            neighbours = bound_neighbours(neighbours, leader, neighbours_trapped)
+    reach = _filter_reach(vel, obstacles, cfg) if sp.enabled else -1.0
+    if sp.enabled and any(neighbours_trapped):  # a trapped neighbour drags no one
+        neighbours = bound_neighbours(neighbours, leader, neighbours_trapped)
     sensed = _sense(obstacles, t_s, pos, cfg, reach)
     out = formation_accel(
         st.agent,
@@ -178,6 +184,7 @@ def onboard_tick(
     accel = out.accel_enu_mps2
     trap = st.trap
     active = infeasible = False
+    correction = st.correction_enu_mps2
     if sp.enabled:
         accel, trap, active, infeasible = _filtered(
             st,
@@ -193,6 +200,13 @@ def onboard_tick(
             obstacles,
             cfg,
         )
+        accel, correction = ramped(
+            out.accel_enu_mps2,
+            accel,
+            st.correction_enu_mps2,
+            sp.jerk_mps3 * dt,
+            g.accel_max_mps2,
+        )
     ref = Reference(pos, vel, accel, 0.0)
     vehicle = control_tick(st.vehicle, ref, t_s, cfg.vehicle, cfg.disturbance)
     agent = step_agent(st.agent, accel, dt, g.speed_max_mps)
@@ -206,7 +220,16 @@ def onboard_tick(
         trap.trapped,
         trap.reason,
     )
-    return OnboardState(vehicle, agent, trap), info
+    return OnboardState(vehicle, agent, trap, correction), info
+
+
+def _filter_reach(vel: Vec3, obstacles: Sequence[Obstacle], cfg: OnboardConfig) -> float:
+    """How far the filter asks for obstacle surface (barriers.obstacle_reach_m)."""
+    g, sp = cfg.formation, cfg.safety
+    speed = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
+    hold = hold_time_s(g.accel_max_mps2, cfg.vehicle.rates.control_dt_s, sp)
+    closing = speed + _fastest_surface_mps(obstacles)
+    return obstacle_reach_m(closing, _clearance(cfg), g.accel_max_mps2, sp, hold)
 
 
 def _clearance(cfg: OnboardConfig) -> float:
@@ -245,6 +268,7 @@ def _filtered(
     the trap monitor: (acceleration, trap state, filter active, infeasible)."""
     g, sp = cfg.formation, cfg.safety
     dt = cfg.vehicle.rates.control_dt_s
+    hold = hold_time_s(g.accel_max_mps2, dt, sp)
     pos, vel = st.agent
     trap = st.trap
     slot: Vec3 | None = None
@@ -268,7 +292,7 @@ def _filtered(
     fastest2 = 0.0
     for w in others_vel_enu_mps:
         fastest2 = max(fastest2, w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
-    pair_reach = pair_reach_m(speed + math.sqrt(fastest2), sep, g.accel_max_mps2, sp)
+    pair_reach = pair_reach_m(speed + math.sqrt(fastest2), sep, g.accel_max_mps2, sp, hold)
     (px, py, pz), reach2 = pos, pair_reach * pair_reach
     n_vel = len(others_vel_enu_mps)
     for k, q in enumerate(others_pos_enu_m):
@@ -276,7 +300,7 @@ def _filtered(
         if dx * dx + dy * dy + dz * dz < reach2:
             near.append((q, others_vel_enu_mps[k] if k < n_vel else (0.0, 0.0, 0.0)))
     out = safe_accel(
-        command, pos, vel, surface, near, _clearance(cfg), sep, g.accel_max_mps2, sp, dt
+        command, pos, vel, surface, near, _clearance(cfg), sep, g.accel_max_mps2, sp, hold
     )
     if slot is not None and not trap.trapped:
         u = out.accel_enu_mps2

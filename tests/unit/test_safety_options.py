@@ -43,22 +43,29 @@ def test_safety_table_tunes_the_filter_and_refuses_the_switch(tmp_path: Path) ->
 
 def test_safety_off_flies_the_paper_law_exactly() -> None:
     """Off, the agent integrates the law's own acceleration: the filter's code
-    path never runs, the trap monitor never moves."""
+    path never runs, the trap monitor never moves. On, the flight is the same
+    to the bit for as long as the filter reports that it left every command
+    alone (its correction, ramped at the jerk limit, is then zero)."""
     scn = load_scenario_text(
         (SCENARIO_DIR / "paper-dynamic.toml").read_text(), SCENARIO_DIR / "x.toml",
         with_obstacles=False,
     )
     off = SwarmSim(scn, "proposed", safety=False)
     on = SwarmSim(scn, "proposed", safety=True)
+    untouched = 0
     for _ in range(300):
         off.step()
         on.step()
         for info in off.infos:
             assert not (info.safety_active or info.trapped or info.infeasible)
-    # nothing near: the filter leaves the command alone, so both flights agree
-    for a, b in zip(off.states, on.states, strict=True):
-        assert a.agent == b.agent and a.vehicle.body.pos_enu_m == b.vehicle.body.pos_enu_m
-        assert a.trap == NOT_TRAPPED and not b.trap.trapped  # off: no monitor at all
+        if any(info.safety_active for info in on.infos):
+            break
+        untouched += 1
+        for a, b in zip(off.states, on.states, strict=True):
+            assert a.agent == b.agent and a.vehicle.body.pos_enu_m == b.vehicle.body.pos_enu_m
+            assert a.trap == NOT_TRAPPED and not b.trap.trapped  # off: no monitor at all
+            assert b.correction_enu_mps2 == (0.0, 0.0, 0.0)
+    assert untouched >= 10  # the take-off, at least, is the law's alone
 
 
 def _traj(err_last: float, trapped_last: bool, n: int = 3, samples: int = 600) -> dict:

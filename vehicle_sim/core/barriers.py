@@ -27,8 +27,14 @@ keeps agents above `floor_m` once they are there.
 
 D = prohibited radius + margin: the margin covers the tracker's worst error
 (rigid body vs agent), so the body, not only the agent, stays out of the
-zones. `d - D` is reduced by one tick of travel (|v| dt) since u is held over a
-tick. Inside D the same formula with a negative root pushes out.
+zones. The filter's correction of the law's acceleration turns at most at
+`jerk_mps3` (`limit_jerk`, applied by vehicle_sim.onboard): a quadrotor's
+tracker cannot follow a command that reverses within a tick
+(it tilts through tens of degrees with its rotors at their limits, and the
+body fell 0.3 to 0.5 m behind its agent into two pair zones of a 200-world
+sweep). A command therefore takes up to a tick plus 2 accel_max / jerk to act
+(`hold_time_s`), and `d - D` is reduced by the travel over that time
+(|v| hold). Inside D the same formula with a negative root pushes out.
 
 The QP (vehicle_sim.core.qp) minimises |u - u_law|^2. When no u meets every
 constraint within |u| <= accel_max, the agent brakes as hard as allowed,
@@ -73,6 +79,53 @@ class SafetyParams:
     floor_m: float = 0.2
     """Height above which an agent is kept [m] (the barrier acts from half this
     height up: below, the agent is on the ground or taking off)."""
+    jerk_mps3: float = 60.0
+    """The fastest the filter's correction of the law's acceleration may turn
+    [m/s^3] (the law's own command goes through unchanged). A full reversal
+    across the 5 m/s^2 ball takes 0.17 s, which the tracker follows (a bound of
+    40 needed the same time for half of it)."""
+
+
+def hold_time_s(accel_max_mps2: float, dt_s: float, p: SafetyParams) -> float:
+    """Longest time a command takes to act on the agent [s]: a control tick plus
+    the jerk ramp across the whole ball (a correction from +accel_max to
+    -accel_max)."""
+    return dt_s + 2.0 * accel_max_mps2 / p.jerk_mps3
+
+
+def ramped(
+    law: Vec3, filtered: Vec3, prev_correction: Vec3, max_step_mps2: float, accel_max_mps2: float
+) -> tuple[Vec3, Vec3]:
+    """(acceleration, correction): the law's acceleration plus the filter's
+    correction (`filtered - law`), reached from the last tick's correction by a
+    step of at most `max_step_mps2` (jerk x dt), within accel_max. The tracker
+    cannot follow a command that reverses within a tick; the barriers allow for
+    the ramp (`hold_time_s`). Nothing near (no correction, none last tick): the
+    law's acceleration exactly."""
+    cx, cy, cz = limit_jerk(
+        prev_correction,
+        (filtered[0] - law[0], filtered[1] - law[1], filtered[2] - law[2]),
+        max_step_mps2,
+    )
+    if cx == 0.0 and cy == 0.0 and cz == 0.0:
+        return law, (0.0, 0.0, 0.0)
+    ux, uy, uz = law[0] + cx, law[1] + cy, law[2] + cz
+    n = math.sqrt(ux * ux + uy * uy + uz * uz)
+    if n > accel_max_mps2:
+        s = accel_max_mps2 / n
+        ux, uy, uz = ux * s, uy * s, uz * s
+    return (ux, uy, uz), (ux - law[0], uy - law[1], uz - law[2])
+
+
+def limit_jerk(prev: Vec3, u: Vec3, max_step_mps2: float) -> Vec3:
+    """`u`, reached from `prev` by a step of at most `max_step_mps2` (jerk x dt).
+    On the segment between the two, so within any ball holding both."""
+    dx, dy, dz = u[0] - prev[0], u[1] - prev[1], u[2] - prev[2]
+    step = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if step <= max_step_mps2:
+        return u
+    s = max_step_mps2 / step
+    return (prev[0] + s * dx, prev[1] + s * dy, prev[2] + s * dz)
 
 
 class SurfacePoint(NamedTuple):
@@ -104,7 +157,7 @@ def _row(
 
 
 def obstacle_row(
-    pos: Vec3, vel: Vec3, sp: SurfacePoint, clearance_m: float, p: SafetyParams, dt_s: float
+    pos: Vec3, vel: Vec3, sp: SurfacePoint, clearance_m: float, p: SafetyParams, hold_s: float
 ) -> Row | None:
     dx = pos[0] - sp.point_enu_m[0]
     dy = pos[1] - sp.point_enu_m[1]
@@ -118,7 +171,7 @@ def obstacle_row(
     rv = (vel[0] - sp.vel_enu_mps[0], vel[1] - sp.vel_enu_mps[1], vel[2] - sp.vel_enu_mps[2])
     speed = math.sqrt(rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2])
     return _row(
-        nx, ny, nz, sp.distance_m - clearance_m - speed * dt_s, rv, p.brake_mps2, p.gamma_per_s
+        nx, ny, nz, sp.distance_m - clearance_m - speed * hold_s, rv, p.brake_mps2, p.gamma_per_s
     )
 
 
@@ -129,7 +182,7 @@ def pair_row(
     other_vel: Vec3,
     sep_m: float,
     p: SafetyParams,
-    dt_s: float,
+    hold_s: float,
 ) -> Row | None:
     """This vehicle's half of the pair barrier with a neighbour."""
     dx, dy, dz = pos[0] - other_pos[0], pos[1] - other_pos[1], pos[2] - other_pos[2]
@@ -141,28 +194,34 @@ def pair_row(
     s2 = rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2]
     nv = nx * rv[0] + ny * rv[1] + nz * rv[2]
     ax, ay, az, b = _row(
-        nx, ny, nz, n - sep_m - math.sqrt(s2) * dt_s, rv, 2.0 * p.brake_mps2, p.gamma_per_s
+        nx, ny, nz, n - sep_m - math.sqrt(s2) * hold_s, rv, 2.0 * p.brake_mps2, p.gamma_per_s
     )
     return (ax, ay, az, 0.5 * (b + (s2 - nv * nv) / n))
 
 
-def _reach(closing_mps: float, clearance_m: float, b_max: float, brake: float, g: float) -> float:
+def _reach(
+    closing_mps: float, clearance_m: float, b_max: float, brake: float, g: float, hold_s: float
+) -> float:
     """Distance beyond which b > b_max at any closing speed <= closing_mps: with
     x = sqrt(2 a (d - D)), b >= g (x - s) - a s / x, whose root at b_max is taken
-    (plus a tick of travel and 5 cm)."""
+    (plus the travel over the hold time and 5 cm)."""
     s = closing_mps
     k = g * s + b_max
     x = (k + math.sqrt(k * k + 4.0 * g * brake * s)) / (2.0 * g)
-    return clearance_m + x * x / (2.0 * brake) + 0.05 + 0.02 * s
+    return clearance_m + x * x / (2.0 * brake) + 0.05 + hold_s * s
 
 
 def obstacle_reach_m(
-    closing_mps: float, clearance_m: float, accel_max_mps2: float, p: SafetyParams
+    closing_mps: float,
+    clearance_m: float,
+    accel_max_mps2: float,
+    p: SafetyParams,
+    hold_s: float = 0.02,
 ) -> float:
     """Beyond this distance an obstacle's constraint cannot bind: its b exceeds
     accel_max, the most any |u| <= accel_max can ask of it (closing speed at
     most `closing_mps`: the agent's speed plus the obstacle's)."""
-    return _reach(closing_mps, clearance_m, accel_max_mps2, p.brake_mps2, p.gamma_per_s)
+    return _reach(closing_mps, clearance_m, accel_max_mps2, p.brake_mps2, p.gamma_per_s, hold_s)
 
 
 def safe_accel(
@@ -175,32 +234,33 @@ def safe_accel(
     vehicle_separation_m: float,
     accel_max_mps2: float,
     p: SafetyParams,
-    dt_s: float,
+    hold_s: float,
 ) -> SafetyOutput:
     """The filtered acceleration. `others`: (position, velocity) of the vehicles
-    heard; the caller may leave out those beyond `pair_reach_m`."""
+    heard; the caller may leave out those beyond `pair_reach_m`. `hold_s`: how
+    long a command takes to act (`hold_time_s`)."""
     rows: list[Row] = []
     pairs: list[Row] = []
     for sp in surface:
-        r = obstacle_row(pos, vel, sp, obstacle_clearance_m, p, dt_s)
+        r = obstacle_row(pos, vel, sp, obstacle_clearance_m, p, hold_s)
         if r is not None:
             rows.append(r)
     for q, w in others:
-        r = pair_row(pos, vel, q, w, vehicle_separation_m, p, dt_s)
+        r = pair_row(pos, vel, q, w, vehicle_separation_m, p, hold_s)
         if r is not None:
             pairs.append(r)
     # the floor binds only within its reach (below half of it: on the ground or
     # taking off, no floor)
     above = pos[2] - p.floor_m
     if above > -0.5 * p.floor_m and above < _reach(
-        abs(vel[2]), 0.0, accel_max_mps2, p.brake_mps2, p.gamma_per_s
+        abs(vel[2]), 0.0, accel_max_mps2, p.brake_mps2, p.gamma_per_s, hold_s
     ):
         rows.append(
             _row(
                 0.0,
                 0.0,
                 1.0,
-                pos[2] - p.floor_m - abs(vel[2]) * dt_s,
+                pos[2] - p.floor_m - abs(vel[2]) * hold_s,
                 vel,
                 p.brake_mps2,
                 p.gamma_per_s,
@@ -215,9 +275,7 @@ def safe_accel(
     return SafetyOutput(u, changed, False)
 
 
-def least_violating(
-    u_law: Vec3, hard: list[Row], pairs: list[Row], accel_max_mps2: float
-) -> Vec3:
+def least_violating(u_law: Vec3, hard: list[Row], pairs: list[Row], accel_max_mps2: float) -> Vec3:
     """When no |u| <= accel_max meets every row: obstacles (and the floor)
     first. If some u meets every obstacle row, the u nearest the law's that
     meets them and the pair rows relaxed by the same smallest slack (the
@@ -249,10 +307,19 @@ def _relaxed(u_law: Vec3, hard: list[Row], soft: list[Row], accel_max_mps2: floa
 
 
 def pair_reach_m(
-    closing_mps: float, separation_m: float, accel_max_mps2: float, p: SafetyParams
+    closing_mps: float,
+    separation_m: float,
+    accel_max_mps2: float,
+    p: SafetyParams,
+    hold_s: float = 0.02,
 ) -> float:
     """Beyond this distance a neighbour's half of the pair constraint cannot bind
     (closing speed at most `closing_mps`: the sum of both speeds)."""
     return _reach(
-        closing_mps, separation_m, 2.0 * accel_max_mps2, 2.0 * p.brake_mps2, p.gamma_per_s
+        closing_mps,
+        separation_m,
+        2.0 * accel_max_mps2,
+        2.0 * p.brake_mps2,
+        p.gamma_per_s,
+        hold_s,
     )
