@@ -37,6 +37,7 @@ TICK_MODULES = (
     "vehicle_sim/formation/law.py",
     "vehicle_sim/formation/trap.py",
     "vehicle_sim/onboard.py",
+    "vehicle_sim/tick_info.py",
     "world/contacts.py",
     "world/triangles.py",
 )

@@ -28,12 +28,10 @@ from vehicle_sim.core.vehicle import initial_vehicle_state
 from vehicle_sim.formation.law import AgentState, LeaderState
 from vehicle_sim.onboard import (
     OnboardState,
-    TickInfo,
     fleet_tick,
-    form_avd,
-    merged_infos,
     onboard_config,
 )
+from vehicle_sim.tick_info import TickInfo, form_avd, merged_infos
 from world.scenario import Scenario
 
 

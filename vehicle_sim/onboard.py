@@ -14,12 +14,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, NamedTuple
 
-from protocol.named_values import FormAvd
 from protocol.run_modes import METHODS
 from vehicle_sim.autopilot import guards
 from vehicle_sim.autopilot import modes as autopilot
 from vehicle_sim.autopilot.modes import AutopilotParams, AutopilotState, Mode
 from vehicle_sim.core.barriers import (
+    SafetyOutput,
     SafetyParams,
     hold_time_s,
     obstacle_reach_m,
@@ -53,6 +53,7 @@ from vehicle_sim.formation.trap import (
     escape_accel,
     update_hold,
 )
+from vehicle_sim.tick_info import TickInfo
 from world.contacts import Sensed, law_contacts, sense, surface_points
 from world.obstacles import Obstacle
 from world.paths import in_sight, plan_path
@@ -93,40 +94,12 @@ class OnboardState(NamedTuple):
     when nothing is near: the law's command then goes through unchanged)."""
 
 
-class TickInfo(NamedTuple):
-    """Diagnostics of one tick, for logs and metrics."""
-
-    accel_cmd_enu_mps2: Vec3
-    avoiding: bool
-    prohibited_vehicle: bool
-    prohibited_obstacle: bool
-    safety_active: bool = False
-    """The safety filter changed the law's command."""
-    infeasible: bool = False
-    """No command met every safety constraint: braked."""
-    trapped: bool = False
-    """In a concave trap (flying the escape path)."""
-    trap_reason: str = ""
-
-
-def form_avd(info: TickInfo) -> int:
-    """The FORM_AVD bits (protocol.named_values) of one tick's flags."""
-    return (
-        (FormAvd.AVOIDING if info.avoiding else 0)
-        | (FormAvd.NEAR_VEHICLE if info.prohibited_vehicle else 0)
-        | (FormAvd.NEAR_OBSTACLE if info.prohibited_obstacle else 0)
-        | (FormAvd.SAFETY_FILTER if info.safety_active else 0)
-        | (FormAvd.TRAPPED if info.trapped else 0)
-        | (FormAvd.INFEASIBLE if info.infeasible else 0)
-    )
-
-
 def sense_obstacles(
     obstacles: Sequence[Obstacle], t_s: float, pos_enu_m: Vec3, cfg: OnboardConfig
 ) -> list[ObstacleContact]:
     """Nearest points of the obstacles that can act on a vehicle at `pos_enu_m`
     through the formation law (the filter's reach left out)."""
-    return law_contacts(_sense(obstacles, t_s, pos_enu_m, cfg, -1.0))
+    return law_contacts(_sense(obstacles, t_s, pos_enu_m, cfg, ()))
 
 
 def _sense(
@@ -134,14 +107,14 @@ def _sense(
     t_s: float,
     pos_enu_m: Vec3,
     cfg: OnboardConfig,
-    filter_reach_m: float,
+    filter_reach_m: Sequence[float],
 ) -> list[Sensed]:
     """One nearest-point query per obstacle for the law and the filter."""
     g = cfg.formation
     if cfg.method == "apf":
         # the classic APF sees a sphere about the centroid holding the whole mesh
-        return sense(obstacles, t_s, pos_enu_m, filter_reach_m, g.apf_influence_m)
-    return sense(obstacles, t_s, pos_enu_m, max(g.obstacle_zone.avoidance_m, filter_reach_m))
+        return sense(obstacles, t_s, pos_enu_m, -1.0, filter_reach_m, g.apf_influence_m)
+    return sense(obstacles, t_s, pos_enu_m, g.obstacle_zone.avoidance_m, filter_reach_m)
 
 
 def onboard_tick(
@@ -166,7 +139,7 @@ def onboard_tick(
     dt = cfg.vehicle.rates.control_dt_s
     g, sp = cfg.formation, cfg.safety
     pos, vel = st.agent
-    reach = _filter_reach(vel, obstacles, cfg) if sp.enabled else -1.0
+    reach = _filter_reaches(vel, obstacles, cfg) if sp.enabled else []
     if sp.enabled and any(neighbours_trapped):  # a trapped neighbour drags no one
         neighbours = bound_neighbours(neighbours, leader, neighbours_trapped)
     sensed = _sense(obstacles, t_s, pos, cfg, reach)
@@ -194,7 +167,6 @@ def onboard_tick(
             accel,
             out.avoiding,
             sensed,
-            reach,
             others_pos_enu_m,
             others_vel_enu_mps,
             obstacles,
@@ -223,13 +195,19 @@ def onboard_tick(
     return OnboardState(vehicle, agent, trap, correction), info
 
 
-def _filter_reach(vel: Vec3, obstacles: Sequence[Obstacle], cfg: OnboardConfig) -> float:
-    """How far the filter asks for obstacle surface (barriers.obstacle_reach_m)."""
+def _filter_reaches(vel: Vec3, obstacles: Sequence[Obstacle], cfg: OnboardConfig) -> list[float]:
+    """Per obstacle, how far the filter asks for its surface: the reach at the
+    agent's speed plus that obstacle's fastest surface speed
+    (barriers.obstacle_reach_m)."""
     g, sp = cfg.formation, cfg.safety
     speed = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
     hold = hold_time_s(g.accel_max_mps2, cfg.vehicle.rates.control_dt_s, sp)
-    closing = speed + _fastest_surface_mps(obstacles)
-    return obstacle_reach_m(closing, _clearance(cfg), g.accel_max_mps2, sp, hold)
+    clearance = _clearance(cfg)
+    out: list[float] = []
+    for ob in obstacles:
+        closing = speed + ob.max_surface_speed_mps
+        out.append(obstacle_reach_m(closing, clearance, g.accel_max_mps2, sp, hold))
+    return out
 
 
 def _clearance(cfg: OnboardConfig) -> float:
@@ -243,13 +221,6 @@ def _dist(a: Vec3, b: Vec3) -> float:
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-def _fastest_surface_mps(obstacles: Sequence[Obstacle]) -> float:
-    fastest = 0.0  # a loop: mypyc compiles it, not a generator's max (a tenth of the time)
-    for ob in obstacles:
-        fastest = max(fastest, ob.max_surface_speed_mps)
-    return fastest
-
-
 def _filtered(
     st: OnboardState,
     t_s: float,
@@ -258,7 +229,6 @@ def _filtered(
     accel_law: Vec3,
     avoiding: bool,
     sensed: Sequence[Sensed],
-    reach_m: float,
     others_pos_enu_m: Sequence[Vec3],
     others_vel_enu_mps: Sequence[Vec3],
     obstacles: Sequence[Obstacle],
@@ -284,7 +254,6 @@ def _filtered(
             target, path, left_m = carrot(trap.path_enu_m, pos, LOOKAHEAD_M)
             trap = trap._replace(path_enu_m=path)
             command = escape_accel(pos, vel, target, (0.0, 0.0, 0.0), g.accel_max_mps2, left_m)
-    surface = surface_points(sensed, t_s, pos, vel, command, reach_m, sp.probe_m, sp.brake_mps2)
     speed = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
     sep = g.vehicle_zone.prohibited_m + sp.vehicle_margin_m
     near: list[tuple[Vec3, Vec3]] = []
@@ -299,9 +268,7 @@ def _filtered(
         dx, dy, dz = q[0] - px, q[1] - py, q[2] - pz
         if dx * dx + dy * dy + dz * dz < reach2:
             near.append((q, others_vel_enu_mps[k] if k < n_vel else (0.0, 0.0, 0.0)))
-    out = safe_accel(
-        command, pos, vel, surface, near, _clearance(cfg), sep, g.accel_max_mps2, sp, hold
-    )
+    out = _safe(command, pos, vel, sensed, near, t_s, cfg, hold)
     if slot is not None and not trap.trapped:
         u = out.accel_enu_mps2
         removed = _dist(u, command)
@@ -311,6 +278,45 @@ def _filtered(
         if trap.trapped and leader is not None:
             trap = _escape_plan(trap, t_s, pos, slot, leader.vel_enu_mps, obstacles, cfg)
     return out.accel_enu_mps2, trap, out.active, out.infeasible
+
+
+def _safe(
+    command: Vec3,
+    pos: Vec3,
+    vel: Vec3,
+    sensed: Sequence[Sensed],
+    near: Sequence[tuple[Vec3, Vec3]],
+    t_s: float,
+    cfg: OnboardConfig,
+    hold_s: float,
+) -> SafetyOutput:
+    """The filter, probing concave obstacles only where a probed face could
+    bind: first with every obstacle's nearest point alone; a probed face is at
+    least as far as its obstacle's nearest point, so where that distance is
+    beyond the reach at which a constraint can ask more than the solution's
+    |u| (barriers.obstacle_reach_m), the solution meets every probed
+    constraint and stays the projection (the same result as probing)."""
+    g, sp = cfg.formation, cfg.safety
+    clearance = _clearance(cfg)
+    sep = g.vehicle_zone.prohibited_m + sp.vehicle_margin_m
+    a_max = g.accel_max_mps2
+    nearest = surface_points(sensed, t_s, pos, vel, command, 0.0, sp.brake_mps2)
+    out = safe_accel(command, pos, vel, nearest, near, clearance, sep, a_max, sp, hold_s)
+    if not out.infeasible:
+        u = out.accel_enu_mps2
+        asked = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+        speed = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
+        for s in sensed:
+            ob = s.obstacle
+            if s.signed_distance_m >= s.filter_reach_m or ob.convex:
+                continue
+            closing = speed + ob.max_surface_speed_mps
+            if s.signed_distance_m < obstacle_reach_m(closing, clearance, asked, sp, hold_s):
+                break
+        else:
+            return out  # no probed face can bind
+    surface = surface_points(sensed, t_s, pos, vel, command, sp.probe_m, sp.brake_mps2)
+    return safe_accel(command, pos, vel, surface, near, clearance, sep, a_max, sp, hold_s)
 
 
 def _escape_plan(
@@ -456,36 +462,3 @@ def fleet_tick(
         new_aps.append(ap)
         infos.append(info)
     return new_states, new_aps, infos
-
-
-def merged_infos(ticks: Sequence[Sequence[TickInfo]]) -> list[TickInfo]:
-    """Per vehicle, the infos of several ticks (oldest first) as one: the last
-    command, each flag set if it was set in any tick, the last trap reason given."""
-    last = ticks[-1]
-    out: list[TickInfo] = []
-    for i in range(len(last)):
-        avoiding = near_vehicle = near_obstacle = active = infeasible = trapped = False
-        reason = ""
-        for tick in ticks:
-            info = tick[i]
-            avoiding = avoiding or info.avoiding
-            near_vehicle = near_vehicle or info.prohibited_vehicle
-            near_obstacle = near_obstacle or info.prohibited_obstacle
-            active = active or info.safety_active
-            infeasible = infeasible or info.infeasible
-            trapped = trapped or info.trapped
-            if info.trap_reason:
-                reason = info.trap_reason
-        out.append(
-            TickInfo(
-                last[i].accel_cmd_enu_mps2,
-                avoiding,
-                near_vehicle,
-                near_obstacle,
-                active,
-                infeasible,
-                trapped,
-                reason,
-            )
-        )
-    return out

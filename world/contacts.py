@@ -39,30 +39,39 @@ class Sensed(NamedTuple):
     nearest_enu_m: Vec3
     signed_distance_m: float
     centre_enu_m: Vec3
+    filter_reach_m: float = -1.0
+    """Beyond this distance none of this obstacle's constraints can bind
+    (barriers.obstacle_reach_m at the closing speed with this obstacle; -1:
+    the filter is off)."""
 
 
 def sense(
     obstacles: Sequence[Obstacle],
     t_s: float,
     pos_enu_m: Vec3,
-    surface_reach_m: float,
+    law_reach_m: float,
+    filter_reach_m: Sequence[float] = (),
     apf_reach_m: float | None = None,
 ) -> list[Sensed]:
-    """Nearest points of the obstacles whose surface may be within
-    `surface_reach_m` or, with `apf_reach_m`, whose centroid sphere is within it
-    (the APF baseline's sphere about the centroid)."""
+    """Nearest points of the obstacles whose surface may be within `law_reach_m`
+    or that obstacle's `filter_reach_m` (empty: the filter is off) or, with
+    `apf_reach_m`, whose centroid sphere is within it (the APF baseline's
+    sphere about the centroid)."""
     out: list[Sensed] = []
     x, y, z = pos_enu_m
-    for ob in obstacles:
+    filtered = len(filter_reach_m) > 0
+    for k, ob in enumerate(obstacles):
         hit = None
+        own = filter_reach_m[k] if filtered else -1.0
         if apf_reach_m is not None:
             centre = ob.centroid_enu_at(t_s)
             if math.dist(centre, pos_enu_m) - ob.centroid_radius_m < apf_reach_m:
                 hit = ob.nearest_enu(t_s, x, y, z)
-        if hit is None and surface_reach_m > 0.0:
-            hit = ob.nearest_enu(t_s, x, y, z, max_distance_m=surface_reach_m)
+        reach = max(law_reach_m, own)
+        if hit is None and reach > 0.0:
+            hit = ob.nearest_enu(t_s, x, y, z, max_distance_m=reach)
         if hit is not None:
-            out.append(Sensed(ob, hit[0], hit[1], ob.centroid_enu_at(t_s)))
+            out.append(Sensed(ob, hit[0], hit[1], ob.centroid_enu_at(t_s), own))
     return out
 
 
@@ -98,15 +107,17 @@ def surface_points(
     pos_enu_m: Vec3,
     vel_enu_mps: Vec3,
     accel_law_enu_mps2: Vec3,
-    reach_m: float,
     probe_m: float,
     brake_mps2: float = 2.5,
 ) -> list[SurfacePoint]:
-    """The filter's surface points: every nearest point within `reach_m` and, for
-    concave obstacles, the probed faces' closest points within it."""
+    """The filter's surface points: every nearest point within its obstacle's
+    `filter_reach_m` and, for concave obstacles, the probed faces' closest
+    points within it (a surface point farther than the nearest one, beyond the
+    reach, cannot bind either: no probe)."""
     out: list[SurfacePoint] = []
     px, py, pz = pos_enu_m
     for s in sensed:
+        reach_m = s.filter_reach_m
         if s.signed_distance_m >= reach_m:
             continue
         ob = s.obstacle

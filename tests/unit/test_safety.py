@@ -145,8 +145,8 @@ def test_agent_pushed_into_the_corner_of_a_cup_stays_out_of_both_walls(push):
     u_law = tuple(A_MAX * c / n for c in push)
     worst = math.inf
     for k in range(600):
-        sensed = sense([cup], k * DT, agent.pos_enu_m, 3.0)
-        pts = surface_points(sensed, k * DT, *agent, u_law, 3.0, P.probe_m)
+        sensed = sense([cup], k * DT, agent.pos_enu_m, 3.0, [3.0])
+        pts = surface_points(sensed, k * DT, *agent, u_law, P.probe_m)
         out = safe_accel(u_law, *agent, pts, (), 0.35, 0.67, A_MAX, P, DT)
         agent = step_agent(agent, out.accel_enu_mps2, DT, 4.0)
         hit = cup.nearest_enu(0.0, *agent.pos_enu_m)

@@ -1,4 +1,4 @@
-"""vehicle_sim.onboard.merged_infos: a recorded sample shows what happened in any
+"""vehicle_sim.tick_info.merged_infos: a recorded sample shows what happened in any
 of the control ticks since the last one (hypothesis over random tick infos)."""
 
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 from hypothesis import given
 from hypothesis import strategies as st
 
-from vehicle_sim.onboard import TickInfo, merged_infos
+from vehicle_sim.tick_info import TickInfo, merged_infos
 
 _INFO = st.builds(
     TickInfo,

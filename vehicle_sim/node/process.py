@@ -62,10 +62,10 @@ from vehicle_sim.onboard import (
     FormationInputs,
     OnboardConfig,
     OnboardState,
-    form_avd,
     onboard_config,
     vehicle_tick,
 )
+from vehicle_sim.tick_info import form_avd
 
 BATTERY_CHECK_TICKS = 100
 """How often (ticks) the battery's charge level is compared for a warning."""
@@ -297,9 +297,7 @@ class VehicleProcess:
             if trapped
             else ()
         )
-        return FormationInputs(
-            offsets[i], leader, a_i0, neighbours, others, others_vel or (), held
-        )
+        return FormationInputs(offsets[i], leader, a_i0, neighbours, others, others_vel or (), held)
 
     def config(self) -> OnboardConfig:
         """The core's configuration, rebuilt only when the scenario, the method or
@@ -351,7 +349,11 @@ class VehicleProcess:
                 mavlink_side.announce(self, ev)
         bp = self.tunables().battery
         self.battery = battery.step(
-            self.battery, body.rotor_radps, self.params.rates.control_dt_s, self.config().vehicle.airframe, bp
+            self.battery,
+            body.rotor_radps,
+            self.params.rates.control_dt_s,
+            self.config().vehicle.airframe,
+            bp,
         )
         self.tick += 1
         if self.tick % BATTERY_CHECK_TICKS == self.phase(BATTERY_CHECK_TICKS):
