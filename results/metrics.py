@@ -41,6 +41,9 @@ The safety filter's (all 0 / False when it is off):
   is not in the telemetry, so a ground-station run's metrics.json leaves the
   key out). The filter keeps the agent out of the zones; its
   margins must cover this for the body to stay out as well.
+- max_tracker_error_near_m: the same, only while the body is within
+  NEAR_ZONE_M of a prohibited zone (an obstacle's r_o or a neighbour's r_u):
+  what the margins must cover where they matter.
 """
 
 from __future__ import annotations
@@ -59,6 +62,8 @@ from world.scenario import SAFETY_DISTANCE_M
 ASSEMBLED_TOLERANCE_M = 0.1
 COMPLETION_WINDOW_S = 5.0
 SWITCH_WINDOW_S = 10.0
+NEAR_ZONE_M = 0.3
+"""`max_tracker_error_near_m` counts samples this close to a prohibited zone [m]."""
 
 
 @dataclass(frozen=True)
@@ -169,6 +174,7 @@ class Metrics:
     completed: bool = False
     final_slot_error_m: float = math.nan
     max_tracker_error_m: float | None = None
+    max_tracker_error_near_m: float | None = None
 
     def as_dict(self) -> dict[str, float | int | bool | list[str]]:
         """The figures by name, as metrics.json holds them; a figure this kind
@@ -230,8 +236,22 @@ def compute_metrics(
         max_speed_mps=float(speed.max()),
         sim_time_s=float(t[-1] - t[0]),
         obstacles_interacted=tuple(interacted),
-        **safety_metrics(tr, err, dt)._asdict(),
+        **safety_metrics(tr, err, dt, _near_zone(clear, seps, pos.shape[1], params))._asdict(),
     )
+
+
+def _near_zone(clear: np.ndarray, seps: np.ndarray, n: int, params: MetricParams) -> np.ndarray:
+    """[T, N]: the vehicle is within NEAR_ZONE_M of an obstacle's or a
+    neighbour's prohibited zone."""
+    near = np.zeros(clear.shape[:2], dtype=bool)
+    if clear.shape[2]:
+        near |= clear.min(axis=2) < params.obstacle_prohibited_m + NEAR_ZONE_M
+    _, pairs = pair_distances(np.zeros((1, n, 3)))
+    for k, (i, j) in enumerate(pairs):
+        close = seps[:, k] < params.vehicle_prohibited_m + NEAR_ZONE_M
+        near[:, i] |= close
+        near[:, j] |= close
+    return near
 
 
 class SafetyFigures(NamedTuple):
@@ -242,9 +262,12 @@ class SafetyFigures(NamedTuple):
     completed: bool
     final_slot_error_m: float
     max_tracker_error_m: float | None
+    max_tracker_error_near_m: float | None
 
 
-def safety_metrics(tr: Trajectory, err: np.ndarray, dt: float) -> SafetyFigures:
+def safety_metrics(
+    tr: Trajectory, err: np.ndarray, dt: float, near_zone: np.ndarray | None = None
+) -> SafetyFigures:
     """The safety filter's and the trap monitor's metrics (module docstring)."""
     t = tr.t
 
@@ -253,10 +276,14 @@ def safety_metrics(tr: Trajectory, err: np.ndarray, dt: float) -> SafetyFigures:
 
     trapped = flags(tr.trapped)
     tracker: float | None = None  # not measurable without the agent
+    tracker_near: float | None = None
     if tr.agent_pos_enu_m is not None:
         gap = np.linalg.norm(tr.pos_enu_m - tr.agent_pos_enu_m, axis=2)
         airborne = tr.pos_enu_m[:, :, 2] > 0.5  # take-off's lag left out
         tracker = float(gap[airborne].max()) if airborne.any() else None
+        if near_zone is not None:
+            close = airborne & near_zone
+            tracker_near = float(gap[close].max()) if close.any() else 0.0
     stuck_at_end = bool(trapped[-1].any())
     assembled = np.asarray((err <= ASSEMBLED_TOLERANCE_M).all(axis=1), dtype=bool)
     late = np.asarray(t >= (t[-1] - COMPLETION_WINDOW_S), dtype=bool)
@@ -268,4 +295,5 @@ def safety_metrics(tr: Trajectory, err: np.ndarray, dt: float) -> SafetyFigures:
         completed=bool(assembled[late].any()) and not stuck_at_end,
         final_slot_error_m=float(err[-1].max()),
         max_tracker_error_m=tracker,
+        max_tracker_error_near_m=tracker_near,
     )
