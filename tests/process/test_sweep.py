@@ -49,8 +49,12 @@ def test_pool_sweep_writes_every_output_and_replayable_worlds(pool_sweep, tmp_pa
     out, sweep = pool_sweep
     assert len(sweep["worlds"]) == int(WORLDS)
     for key in ("collision_free_pct", "zone_free_pct", "completed_pct", "stuck_pct",
-                "tracking_error_median_m", "tracking_error_p95_m", "wall_time_s", "failing"):
+                "tracking_error_median_m", "tracking_error_p95_m", "tracker_error_near_max_m",
+                "wall_time_s", "failing"):
         assert key in sweep["summary"]
+    near = [w["metrics"].get("max_tracker_error_near_m") or 0.0 for w in sweep["worlds"]]
+    if max(near) > 0.0:
+        assert sweep["summary"]["tracker_error_near_max_m"] == max(near)
     with (out / "sweep.csv").open() as f:
         rows = list(csv.DictReader(f))
     assert [r["scenario"] for r in rows] == [w["scenario"] for w in sweep["worlds"]]
