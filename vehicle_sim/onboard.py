@@ -139,7 +139,7 @@ def onboard_tick(
     dt = cfg.vehicle.rates.control_dt_s
     g, sp = cfg.formation, cfg.safety
     pos, vel = st.agent
-    reach = _filter_reaches(vel, obstacles, cfg, _lag(st)) if sp.enabled else []
+    reach = _filter_reaches(vel, obstacles, cfg) if sp.enabled else []
     if sp.enabled and any(neighbours_trapped):  # a trapped neighbour drags no one
         neighbours = bound_neighbours(neighbours, leader, neighbours_trapped)
     sensed = _sense(obstacles, t_s, pos, cfg, reach)
@@ -195,32 +195,19 @@ def onboard_tick(
     return OnboardState(vehicle, agent, trap, correction), info
 
 
-def _filter_reaches(
-    vel: Vec3, obstacles: Sequence[Obstacle], cfg: OnboardConfig, lag_m: float = 0.0
-) -> list[float]:
+def _filter_reaches(vel: Vec3, obstacles: Sequence[Obstacle], cfg: OnboardConfig) -> list[float]:
     """Per obstacle, how far the filter asks for its surface: the reach at the
     agent's speed plus that obstacle's fastest surface speed
-    (barriers.obstacle_reach_m), the body's lag `lag_m` added to the clearance."""
+    (barriers.obstacle_reach_m)."""
     g, sp = cfg.formation, cfg.safety
     speed = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
     hold = hold_time_s(g.accel_max_mps2, cfg.vehicle.rates.control_dt_s, sp)
-    clearance = _clearance(cfg) + lag_m
+    clearance = _clearance(cfg)
     out: list[float] = []
     for ob in obstacles:
         closing = speed + ob.max_surface_speed_mps
         out.append(obstacle_reach_m(closing, clearance, g.accel_max_mps2, sp, hold))
     return out
-
-
-def _body_offset(st: OnboardState) -> Vec3:
-    """The rigid body's position less its agent's (the tracker's error)."""
-    (bx, by, bz), (ax, ay, az) = st.vehicle.body.pos_enu_m, st.agent.pos_enu_m
-    return (bx - ax, by - ay, bz - az)
-
-
-def _lag(st: OnboardState) -> float:
-    ox, oy, oz = _body_offset(st)
-    return math.sqrt(ox * ox + oy * oy + oz * oz)
 
 
 def _clearance(cfg: OnboardConfig) -> float:
@@ -274,15 +261,14 @@ def _filtered(
     fastest2 = 0.0
     for w in others_vel_enu_mps:
         fastest2 = max(fastest2, w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
-    lag = _lag(st)
-    pair_reach = pair_reach_m(speed + math.sqrt(fastest2), sep + lag, g.accel_max_mps2, sp, hold)
+    pair_reach = pair_reach_m(speed + math.sqrt(fastest2), sep, g.accel_max_mps2, sp, hold)
     (px, py, pz), reach2 = pos, pair_reach * pair_reach
     n_vel = len(others_vel_enu_mps)
     for k, q in enumerate(others_pos_enu_m):
         dx, dy, dz = q[0] - px, q[1] - py, q[2] - pz
         if dx * dx + dy * dy + dz * dz < reach2:
             near.append((q, others_vel_enu_mps[k] if k < n_vel else (0.0, 0.0, 0.0)))
-    out = _safe(command, pos, vel, sensed, near, t_s, cfg, hold, _body_offset(st))
+    out = _safe(command, pos, vel, sensed, near, t_s, cfg, hold)
     if slot is not None and not trap.trapped:
         u = out.accel_enu_mps2
         removed = _dist(u, command)
@@ -303,7 +289,6 @@ def _safe(
     t_s: float,
     cfg: OnboardConfig,
     hold_s: float,
-    body_offset: Vec3,
 ) -> SafetyOutput:
     """The filter, probing concave obstacles only where a probed face could
     bind: first with every obstacle's nearest point alone; a probed face is at
@@ -316,28 +301,22 @@ def _safe(
     sep = g.vehicle_zone.prohibited_m + sp.vehicle_margin_m
     a_max = g.accel_max_mps2
     nearest = surface_points(sensed, t_s, pos, vel, command, 0.0, sp.brake_mps2)
-    out = safe_accel(
-        command, pos, vel, nearest, near, clearance, sep, a_max, sp, hold_s, body_offset
-    )
+    out = safe_accel(command, pos, vel, nearest, near, clearance, sep, a_max, sp, hold_s)
     if not out.infeasible:
         u = out.accel_enu_mps2
         asked = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
         speed = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
-        ox, oy, oz = body_offset
-        lagged = clearance + math.sqrt(ox * ox + oy * oy + oz * oz)
         for s in sensed:
             ob = s.obstacle
             if s.signed_distance_m >= s.filter_reach_m or ob.convex:
                 continue
             closing = speed + ob.max_surface_speed_mps
-            if s.signed_distance_m < obstacle_reach_m(closing, lagged, asked, sp, hold_s):
+            if s.signed_distance_m < obstacle_reach_m(closing, clearance, asked, sp, hold_s):
                 break
         else:
             return out  # no probed face can bind
     surface = surface_points(sensed, t_s, pos, vel, command, sp.probe_m, sp.brake_mps2)
-    return safe_accel(
-        command, pos, vel, surface, near, clearance, sep, a_max, sp, hold_s, body_offset
-    )
+    return safe_accel(command, pos, vel, surface, near, clearance, sep, a_max, sp, hold_s)
 
 
 def _escape_plan(

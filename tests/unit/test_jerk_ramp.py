@@ -89,25 +89,3 @@ def test_ramped_filter_still_stops_an_agent_driven_into_a_wall(speed, gap, side,
         agent = step_agent(agent, u, DT, 4.0)
         worst = min(worst, gap - agent.pos_enu_m[0] - 0.35)
     assert worst > -0.01
-
-
-@settings(max_examples=40, deadline=None)
-@given(st.floats(0.0, 3.0), st.floats(1.0, 6.0), st.floats(0.0, 0.3), st.floats(-0.3, 0.3))
-def test_a_body_ahead_of_its_agent_keeps_the_agent_back_by_that_lead(speed, gap, lead, side):
-    """The body ahead of its agent toward a wall by `lead` (sideways by `side`,
-    which does not count): the agent stops that much farther out, so the body
-    stops before D."""
-    hold = hold_time_s(A_MAX, DT, P)
-    assume(math.sqrt(2.0 * P.brake_mps2 * max(gap - 0.35 - lead - speed * hold, 0.0)) >= speed)
-    agent = AgentState((0.0, 0.0, 2.0), (speed, 0.0, 0.0))
-    corr, worst = (0.0, 0.0, 0.0), math.inf
-    for _ in range(300):
-        x = agent.pos_enu_m[0]
-        wall = [SurfacePoint((gap, agent.pos_enu_m[1], 2.0), gap - x, (0.0, 0.0, 0.0))]
-        out = safe_accel(
-            (A_MAX, 0.0, 0.0), *agent, wall, (), 0.35, 0.67, A_MAX, P, hold, (lead, side, 0.0)
-        )
-        u, corr = ramped((A_MAX, 0.0, 0.0), out.accel_enu_mps2, corr, STEP, A_MAX)
-        agent = step_agent(agent, u, DT, 4.0)
-        worst = min(worst, gap - (agent.pos_enu_m[0] + lead) - 0.35)
-    assert worst > -0.01

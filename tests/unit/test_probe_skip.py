@@ -1,7 +1,7 @@
 """The filter probes a concave obstacle only where a probed face could bind
 (vehicle_sim.onboard._safe): for any agent state and command near a cup, a gate
-or a moving cup, with the rigid body ahead of or behind its agent, the command
-it returns is the projection that probing every tick returns."""
+or a moving cup, the command it returns is the projection that probing every
+tick returns."""
 
 from __future__ import annotations
 
@@ -37,23 +37,18 @@ accel = st.floats(-3.0, 3.0)
     st.tuples(accel, accel, st.floats(-1.0, 1.0)),
     st.sampled_from([OBSTACLES[:1], OBSTACLES[1:], OBSTACLES]),
     st.floats(0.0, 5.0),
-    st.tuples(*[st.floats(-0.3, 0.3)] * 3),
 )
-def test_skipping_probes_returns_the_projection_of_probing_always(
-    pos, vel, command, obs, t_s, body_offset
-):
+def test_skipping_probes_returns_the_projection_of_probing_always(pos, vel, command, obs, t_s):
     g, sp = CFG.formation, CFG.safety
     hold = hold_time_s(g.accel_max_mps2, CFG.vehicle.rates.control_dt_s, sp)
-    lag = math.hypot(*body_offset)
-    reaches = onboard._filter_reaches(vel, obs, CFG, lag)
+    reaches = onboard._filter_reaches(vel, obs, CFG)
     sensed = onboard._sense(obs, t_s, pos, CFG, reaches)
     near = [((pos[0] + 0.9, pos[1], pos[2]), (0.0, 0.0, 0.0))]
-    got = onboard._safe(command, pos, vel, sensed, near, t_s, CFG, hold, body_offset)
+    got = onboard._safe(command, pos, vel, sensed, near, t_s, CFG, hold)
     every = surface_points(sensed, t_s, pos, vel, command, sp.probe_m, sp.brake_mps2)
     sep = g.vehicle_zone.prohibited_m + sp.vehicle_margin_m
     clearance = onboard._clearance(CFG)
-    a_max = g.accel_max_mps2
-    want = safe_accel(command, pos, vel, every, near, clearance, sep, a_max, sp, hold, body_offset)
+    want = safe_accel(command, pos, vel, every, near, clearance, sep, g.accel_max_mps2, sp, hold)
     assert got.infeasible == want.infeasible
     gap = math.dist(got.accel_enu_mps2, want.accel_enu_mps2)
     assert gap < 1e-6 * (1.0 + math.hypot(*want.accel_enu_mps2)), (got, want)

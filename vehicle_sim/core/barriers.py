@@ -156,21 +156,8 @@ def _row(
     return (-nx, -ny, -nz, gamma * h + brake * nv / root)
 
 
-def _lead(nx: float, ny: float, nz: float, body_offset: Vec3) -> float:
-    """How far the rigid body is ahead of its agent toward a surface whose
-    outward normal is n (0 when it is behind)."""
-    ahead = -(nx * body_offset[0] + ny * body_offset[1] + nz * body_offset[2])
-    return ahead if ahead > 0.0 else 0.0
-
-
 def obstacle_row(
-    pos: Vec3,
-    vel: Vec3,
-    sp: SurfacePoint,
-    clearance_m: float,
-    p: SafetyParams,
-    hold_s: float,
-    body_offset: Vec3 = (0.0, 0.0, 0.0),
+    pos: Vec3, vel: Vec3, sp: SurfacePoint, clearance_m: float, p: SafetyParams, hold_s: float
 ) -> Row | None:
     dx = pos[0] - sp.point_enu_m[0]
     dy = pos[1] - sp.point_enu_m[1]
@@ -183,8 +170,9 @@ def obstacle_row(
         nx, ny, nz = -nx, -ny, -nz
     rv = (vel[0] - sp.vel_enu_mps[0], vel[1] - sp.vel_enu_mps[1], vel[2] - sp.vel_enu_mps[2])
     speed = math.sqrt(rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2])
-    dist = sp.distance_m - clearance_m - _lead(nx, ny, nz, body_offset) - speed * hold_s
-    return _row(nx, ny, nz, dist, rv, p.brake_mps2, p.gamma_per_s)
+    return _row(
+        nx, ny, nz, sp.distance_m - clearance_m - speed * hold_s, rv, p.brake_mps2, p.gamma_per_s
+    )
 
 
 def pair_row(
@@ -195,11 +183,8 @@ def pair_row(
     sep_m: float,
     p: SafetyParams,
     hold_s: float,
-    body_offset: Vec3 = (0.0, 0.0, 0.0),
 ) -> Row | None:
-    """This vehicle's half of the pair barrier with a neighbour (its own body's
-    lead toward the neighbour taken off the distance; the neighbour takes off
-    its own)."""
+    """This vehicle's half of the pair barrier with a neighbour."""
     dx, dy, dz = pos[0] - other_pos[0], pos[1] - other_pos[1], pos[2] - other_pos[2]
     n = math.sqrt(dx * dx + dy * dy + dz * dz)
     if n < 1e-9:
@@ -208,8 +193,9 @@ def pair_row(
     rv = (vel[0] - other_vel[0], vel[1] - other_vel[1], vel[2] - other_vel[2])
     s2 = rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2]
     nv = nx * rv[0] + ny * rv[1] + nz * rv[2]
-    dist = n - sep_m - _lead(nx, ny, nz, body_offset) - math.sqrt(s2) * hold_s
-    ax, ay, az, b = _row(nx, ny, nz, dist, rv, 2.0 * p.brake_mps2, p.gamma_per_s)
+    ax, ay, az, b = _row(
+        nx, ny, nz, n - sep_m - math.sqrt(s2) * hold_s, rv, 2.0 * p.brake_mps2, p.gamma_per_s
+    )
     return (ax, ay, az, 0.5 * (b + (s2 - nv * nv) / n))
 
 
@@ -249,22 +235,18 @@ def safe_accel(
     accel_max_mps2: float,
     p: SafetyParams,
     hold_s: float,
-    body_offset: Vec3 = (0.0, 0.0, 0.0),
 ) -> SafetyOutput:
     """The filtered acceleration. `others`: (position, velocity) of the vehicles
     heard; the caller may leave out those beyond `pair_reach_m`. `hold_s`: how
-    long a command takes to act (`hold_time_s`). `body_offset`: the rigid body's
-    position less the agent's; where the body is ahead of the agent toward a
-    surface or a neighbour, the barrier's distance is shortened by that lead
-    (the margin covers the tracker's error as it is measured, tick by tick)."""
+    long a command takes to act (`hold_time_s`)."""
     rows: list[Row] = []
     pairs: list[Row] = []
     for sp in surface:
-        r = obstacle_row(pos, vel, sp, obstacle_clearance_m, p, hold_s, body_offset)
+        r = obstacle_row(pos, vel, sp, obstacle_clearance_m, p, hold_s)
         if r is not None:
             rows.append(r)
     for q, w in others:
-        r = pair_row(pos, vel, q, w, vehicle_separation_m, p, hold_s, body_offset)
+        r = pair_row(pos, vel, q, w, vehicle_separation_m, p, hold_s)
         if r is not None:
             pairs.append(r)
     # the floor binds only within its reach (below half of it: on the ground or
