@@ -202,7 +202,7 @@ def compute_metrics(
     any_avoid = tr.avoiding.any(axis=1)
     err = np.linalg.norm(pos - tr.slot_enu_m, axis=2)
     window = tracking_window(tr, params.tracking_start_s)
-    seps, _ = pair_distances(pos)
+    seps, pairs = pair_distances(pos)
     clear = obstacle_clearance(tr)
     names = tr.obstacle_names
     interacted = sorted(
@@ -236,17 +236,18 @@ def compute_metrics(
         max_speed_mps=float(speed.max()),
         sim_time_s=float(t[-1] - t[0]),
         obstacles_interacted=tuple(interacted),
-        **safety_metrics(tr, err, dt, _near_zone(clear, seps, pos.shape[1], params))._asdict(),
+        **safety_metrics(tr, err, dt, _near_zone(clear, seps, pairs, params))._asdict(),
     )
 
 
-def _near_zone(clear: np.ndarray, seps: np.ndarray, n: int, params: MetricParams) -> np.ndarray:
+def _near_zone(
+    clear: np.ndarray, seps: np.ndarray, pairs: list[tuple[int, int]], params: MetricParams
+) -> np.ndarray:
     """[T, N]: the vehicle is within NEAR_ZONE_M of an obstacle's or a
     neighbour's prohibited zone."""
     near = np.zeros(clear.shape[:2], dtype=bool)
     if clear.shape[2]:
         near |= clear.min(axis=2) < params.obstacle_prohibited_m + NEAR_ZONE_M
-    _, pairs = pair_distances(np.zeros((1, n, 3)))
     for k, (i, j) in enumerate(pairs):
         close = seps[:, k] < params.vehicle_prohibited_m + NEAR_ZONE_M
         near[:, i] |= close
