@@ -39,6 +39,7 @@ TICK_MODULES = (
     "vehicle_sim/onboard.py",
     "vehicle_sim/tick_info.py",
     "world/contacts.py",
+    "world/nearest.py",
     "world/triangles.py",
 )
 """The rest of a control tick's own code (tests/unit/test_layering.py checks that

@@ -44,6 +44,16 @@ The safety filter's (all 0 / False when it is off):
 - max_tracker_error_near_m: the same, only while the body is within
   NEAR_ZONE_M of a prohibited zone (an obstacle's r_o or a neighbour's r_u):
   what the margins must cover where they matter.
+- max_clearance_lost_m: the most obstacle clearance a body lost to its tracker
+  near a zone: the agent's signed distance to the obstacle minus the body's,
+  over the samples where the body is within NEAR_ZONE_M of that obstacle's
+  r_o (0 if never near, or the body was never the nearer). The agent is kept
+  at r_o + obstacle margin, so the body stays out of r_o while this stays
+  under the margin. Only the error toward the surface counts: a body lagging
+  along its agent's path is where its agent was, and loses nothing.
+- max_separation_lost_m: the same for vehicle pairs within NEAR_ZONE_M of r_u:
+  the agents' distance minus the bodies' (both vehicles' errors), against
+  the vehicle margin.
 """
 
 from __future__ import annotations
@@ -89,9 +99,13 @@ def pair_distances(pos_enu_m: np.ndarray) -> tuple[np.ndarray, list[tuple[int, i
     return d, pairs
 
 
-def obstacle_clearance(traj: Trajectory) -> np.ndarray:
-    """[T, N, M] signed distance from each vehicle centre to each obstacle surface."""
-    pos = traj.pos_enu_m
+def obstacle_clearance(
+    traj: Trajectory, pos_enu_m: np.ndarray | None = None, where: np.ndarray | None = None
+) -> np.ndarray:
+    """[T, N, M] signed distance from each vehicle centre (or each point of
+    `pos_enu_m`, [T, N, 3], e.g. the agents) to each obstacle surface; with
+    `where` ([T, N] bool), only those samples are measured (inf elsewhere)."""
+    pos = traj.pos_enu_m if pos_enu_m is None else pos_enu_m
     t_n, n = pos.shape[:2]
     out = np.full((t_n, n, len(traj.obstacles)), np.inf)
     for k, ob in enumerate(traj.obstacles):
@@ -115,13 +129,12 @@ def obstacle_clearance(traj: Trajectory) -> np.ndarray:
             )
         )
         far = np.maximum(np.sqrt(bx**2 + by**2 + bz**2) - radius, box)
-        for ti in range(t_n):
-            for i in range(n):
-                if far[ti, i] > 3.0:  # only the sign of "far" matters for the minimum
-                    out[ti, i, k] = far[ti, i]
-                    continue
-                _, sd = query.nearest(float(bx[ti, i]), float(by[ti, i]), float(bz[ti, i]))
-                out[ti, i, k] = sd
+        # only the sign of "far" matters for the minimum: beyond 3 m the bound is kept
+        measured = np.ones((t_n, n), dtype=bool) if where is None else np.asarray(where, bool)
+        out[:, :, k] = np.where(measured, far, np.inf)
+        for ti, i in np.argwhere(measured & (far <= 3.0)).tolist():
+            _, sd = query.nearest(float(bx[ti, i]), float(by[ti, i]), float(bz[ti, i]))
+            out[ti, i, k] = sd
     return out
 
 
@@ -175,6 +188,8 @@ class Metrics:
     final_slot_error_m: float = math.nan
     max_tracker_error_m: float | None = None
     max_tracker_error_near_m: float | None = None
+    max_clearance_lost_m: float | None = None
+    max_separation_lost_m: float | None = None
 
     def as_dict(self) -> dict[str, float | int | bool | list[str]]:
         """The figures by name, as metrics.json holds them; a figure this kind
@@ -237,7 +252,37 @@ def compute_metrics(
         sim_time_s=float(t[-1] - t[0]),
         obstacles_interacted=tuple(interacted),
         **safety_metrics(tr, err, dt, _near_zone(clear, seps, pairs, params))._asdict(),
+        **_tracker_losses(tr, clear, seps, params)._asdict(),
     )
+
+
+class TrackerLosses(NamedTuple):
+    max_clearance_lost_m: float | None
+    max_separation_lost_m: float | None
+
+
+def _tracker_losses(
+    tr: Trajectory, clear: np.ndarray, seps: np.ndarray, params: MetricParams
+) -> TrackerLosses:
+    """Clearance and separation the bodies lost to their trackers near a zone,
+    airborne (above 0.5 m, as the tracker error); None without the agents."""
+    agent = tr.agent_pos_enu_m
+    if agent is None:
+        return TrackerLosses(None, None)
+    airborne = tr.pos_enu_m[:, :, 2] > 0.5
+    lost_clear = 0.0
+    near = (clear < params.obstacle_prohibited_m + NEAR_ZONE_M) & airborne[:, :, None]
+    if near.any():
+        agent_clear = obstacle_clearance(tr, agent, where=np.asarray(near.any(axis=2)))
+        lost_clear = max(0.0, float((agent_clear - clear)[near].max()))
+    lost_sep = 0.0
+    agent_seps, pairs = pair_distances(agent)
+    for k, (i, j) in enumerate(pairs):
+        close = (seps[:, k] < params.vehicle_prohibited_m + NEAR_ZONE_M) & airborne[:, i]
+        close &= airborne[:, j]
+        if close.any():
+            lost_sep = max(lost_sep, float((agent_seps[close, k] - seps[close, k]).max()))
+    return TrackerLosses(lost_clear, lost_sep)
 
 
 def _near_zone(

@@ -178,7 +178,10 @@ def summarise(
     track = np.asarray(
         [m["max_tracking_error_m"] for m in ms if m["max_tracking_error_m"] is not None]
     )
-    near = [m["max_tracker_error_near_m"] for m in ms if m.get("max_tracker_error_near_m")]
+    def worst(key: str) -> float:
+        got = [m[key] for m in ms if m.get(key) is not None]
+        return max(got) if got else float("nan")
+
     fly = np.asarray([m["wall_time_s"] for m in ms])
     veh_s = np.asarray([m["vehicles"] * m["sim_time_s"] for m in ms])
     obst = np.asarray([m["obstacles"] for m in ms])
@@ -199,7 +202,9 @@ def summarise(
         "stuck_pct": pct(lambda m: bool(m["stuck_at_end"])),
         "tracking_error_median_m": float(np.median(track)) if track.size else float("nan"),
         "tracking_error_p95_m": float(np.percentile(track, 95)) if track.size else float("nan"),
-        "tracker_error_near_max_m": max(near) if near else float("nan"),
+        "tracker_error_near_max_m": worst("max_tracker_error_near_m"),
+        "clearance_lost_max_m": worst("max_clearance_lost_m"),
+        "separation_lost_max_m": worst("max_separation_lost_m"),
         "wall_time_s": wall_s,
         "flight_time_sum_s": float(fly.sum()),
         "vehicle_seconds": float(veh_s.sum()),

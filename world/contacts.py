@@ -25,6 +25,7 @@ from typing import NamedTuple
 from vehicle_sim.core.barriers import SurfacePoint
 from vehicle_sim.core.rotation import Vec3
 from vehicle_sim.formation.law import ObstacleContact
+from world.nearest import centroid_enu, nearest_enu
 from world.obstacles import Obstacle
 
 PROBE_TRIES = 3
@@ -63,15 +64,19 @@ def sense(
     for k, ob in enumerate(obstacles):
         hit = None
         own = filter_reach_m[k] if filtered else -1.0
+        motion = ob.motion
+        still = motion.still_pose
+        pose = still if still is not None else motion.pose_at(t_s)
         if apf_reach_m is not None:
-            centre = ob.centroid_enu_at(t_s)
+            centre = centroid_enu(pose, ob.centroid_body_m)
             if math.dist(centre, pos_enu_m) - ob.centroid_radius_m < apf_reach_m:
-                hit = ob.nearest_enu(t_s, x, y, z)
+                hit = nearest_enu(ob.distance, pose, ob.bounding_radius_m, x, y, z)
         reach = max(law_reach_m, own)
         if hit is None and reach > 0.0:
-            hit = ob.nearest_enu(t_s, x, y, z, max_distance_m=reach)
+            hit = nearest_enu(ob.distance, pose, ob.bounding_radius_m, x, y, z, reach)
         if hit is not None:
-            out.append(Sensed(ob, hit[0], hit[1], ob.centroid_enu_at(t_s), own))
+            centre = centroid_enu(pose, ob.centroid_body_m)
+            out.append(Sensed(ob, hit[0], hit[1], centre, own))
     return out
 
 

@@ -44,6 +44,7 @@ import fcl
 import numpy as np
 import trimesh
 
+from world.nearest import centroid_enu, nearest_enu
 from world.triangles import SCAN_MAX_FACES, closest_on_face, nearest_scan
 
 Vec3 = tuple[float, float, float]
@@ -193,15 +194,6 @@ class MeshDistance:
             if depth_m > enough_m:
                 break
         return depth_m
-
-    def box_distance_m(self, x: float, y: float, z: float) -> float:
-        """Distance from body-frame (x, y, z) to the bounding box (0 inside it): a
-        lower bound of the distance to the surface."""
-        (x0, y0, z0), (x1, y1, z1) = self.box_lo_m, self.box_hi_m
-        dx = x0 - x if x < x0 else (x - x1 if x > x1 else 0.0)
-        dy = y0 - y if y < y0 else (y - y1 if y > y1 else 0.0)
-        dz = z0 - z if z < z0 else (z - z1 if z > z1 else 0.0)
-        return math.sqrt(dx * dx + dy * dy + dz * dz)
 
     def nearest_face(self, x: float, y: float, z: float) -> int:
         """Index of a face holding a nearest surface point to body-frame (x, y, z):
@@ -360,10 +352,7 @@ class Obstacle:
 
     def centroid_enu_at(self, t_s: float) -> Vec3:
         """The mesh centroid in ENU at time t_s."""
-        (px, py, pz), yaw = self.motion.pose_at(t_s)
-        cx, cy, cz = self.centroid_body_m
-        c, s = math.cos(yaw), math.sin(yaw)
-        return (px + c * cx - s * cy, py + s * cx + c * cy, pz + cz)
+        return centroid_enu(self.motion.pose_at(t_s), self.centroid_body_m)
 
     def nearest_enu(
         self, t_s: float, x: float, y: float, z: float, max_distance_m: float = math.inf
@@ -372,19 +361,10 @@ class Obstacle:
         (x, y, z) at time t_s, or None when the bounding sphere or the body-frame
         bounding box proves the surface is farther than max_distance_m (no fcl call
         then). A result beyond max_distance_m can still be returned when neither
-        test can exclude it."""
-        (ox, oy, oz), yaw_rad = self.motion.pose_at(t_s)
-        dx, dy, dz = x - ox, y - oy, z - oz
-        reach_m = self.bounding_radius_m + max_distance_m
-        if dx * dx + dy * dy + dz * dz > reach_m * reach_m:
-            return None  # surface distance >= |p - origin| - bounding radius > max
-        c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-        bx, by = c * dx + s * dy, c * dy - s * dx
-        distance = self.distance
-        if distance.box_distance_m(bx, by, dz) > max_distance_m:
-            return None  # the surface is no nearer than the bounding box
-        (qx, qy, qz), signed_m = distance.nearest(bx, by, dz)
-        return (ox + c * qx - s * qy, oy + s * qx + c * qy, oz + qz), signed_m
+        test can exclude it (world.nearest)."""
+        return nearest_enu(
+            self.distance, self.motion.pose_at(t_s), self.bounding_radius_m, x, y, z, max_distance_m
+        )
 
     def vertices_enu_at(self, t_s: float) -> np.ndarray:
         """Mesh vertices in ENU m at t_s, shape (V, 3)."""

@@ -50,8 +50,12 @@ def test_pool_sweep_writes_every_output_and_replayable_worlds(pool_sweep, tmp_pa
     assert len(sweep["worlds"]) == int(WORLDS)
     for key in ("collision_free_pct", "zone_free_pct", "completed_pct", "stuck_pct",
                 "tracking_error_median_m", "tracking_error_p95_m", "tracker_error_near_max_m",
-                "wall_time_s", "failing"):
+                "clearance_lost_max_m", "separation_lost_max_m", "wall_time_s", "failing"):
         assert key in sweep["summary"]
+    for key, summary_key in (("max_clearance_lost_m", "clearance_lost_max_m"),
+                             ("max_separation_lost_m", "separation_lost_max_m")):
+        got = [w["metrics"][key] for w in sweep["worlds"]]
+        assert sweep["summary"][summary_key] == max(got)
     near = [w["metrics"].get("max_tracker_error_near_m") or 0.0 for w in sweep["worlds"]]
     if max(near) > 0.0:
         assert sweep["summary"]["tracker_error_near_max_m"] == max(near)
