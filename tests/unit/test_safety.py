@@ -15,9 +15,11 @@ from scipy.optimize import minimize
 from vehicle_sim.core.barriers import (
     SafetyParams,
     SurfacePoint,
+    hold_time_s,
     obstacle_reach_m,
     obstacle_row,
     pair_reach_m,
+    pair_row,
     safe_accel,
 )
 from vehicle_sim.core.qp import project
@@ -168,17 +170,20 @@ def test_moving_obstacle_is_braked_for_relative_to_its_own_motion():
     assert worst > 0.34
 
 
-@given(st.floats(0.0, 8.0))
-def test_beyond_its_reach_no_constraint_can_bind(closing):
-    """At the reach distance, b exceeds accel_max whichever way the agent closes."""
-    d = obstacle_reach_m(closing, 0.35, A_MAX, P)
+@given(st.floats(0.0, 8.0), st.sampled_from([DT, hold_time_s(A_MAX, DT, P)]) | st.floats(0.0, 0.6))
+def test_beyond_its_reach_no_constraint_can_bind(closing, hold):
+    """At the reach distance, b exceeds accel_max whichever way the agent closes
+    (any hold time: a tick, the flight's hold_time_s, others)."""
+    d = obstacle_reach_m(closing, 0.35, A_MAX, P, hold)
+    pr = pair_reach_m(closing, 0.67, A_MAX, P, hold)
     for angle in np.linspace(0.0, math.pi, 13):
         v = (closing * math.cos(angle), closing * math.sin(angle), 0.0)
         row = obstacle_row(
-            (0.0, 0.0, 0.0), v, SurfacePoint((d, 0.0, 0.0), d, (0, 0, 0)), 0.35, P, DT
+            (0.0, 0.0, 0.0), v, SurfacePoint((d, 0.0, 0.0), d, (0, 0, 0)), 0.35, P, hold
         )
         assert row is not None and row[3] > A_MAX
-    assert pair_reach_m(closing, 0.67, A_MAX, P) > 0.67
+        pair = pair_row((0.0, 0.0, 0.0), v, (pr, 0.0, 0.0), (0.0, 0.0, 0.0), 0.67, P, hold)
+        assert pair is not None and pair[3] > A_MAX
 
 
 def test_filter_leaves_a_safe_command_alone():

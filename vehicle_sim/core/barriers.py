@@ -216,7 +216,7 @@ def obstacle_reach_m(
     clearance_m: float,
     accel_max_mps2: float,
     p: SafetyParams,
-    hold_s: float = 0.02,
+    hold_s: float,
 ) -> float:
     """Beyond this distance an obstacle's constraint cannot bind: its b exceeds
     accel_max, the most any |u| <= accel_max can ask of it (closing speed at
@@ -311,7 +311,7 @@ def pair_reach_m(
     separation_m: float,
     accel_max_mps2: float,
     p: SafetyParams,
-    hold_s: float = 0.02,
+    hold_s: float,
 ) -> float:
     """Beyond this distance a neighbour's half of the pair constraint cannot bind
     (closing speed at most `closing_mps`: the sum of both speeds)."""
