@@ -29,7 +29,7 @@ from vehicle_sim.core.barriers import (
 )
 from vehicle_sim.core.control import Reference
 from vehicle_sim.core.params import VehicleParams
-from vehicle_sim.core.rotation import Vec3
+from vehicle_sim.core.rotation import TUPLE_NEW, Vec3
 from vehicle_sim.core.vehicle import NO_DISTURBANCE, Disturbance, VehicleState, control_tick
 from vehicle_sim.formation.law import (
     AgentState,
@@ -179,20 +179,24 @@ def onboard_tick(
             sp.jerk_mps3 * dt,
             g.accel_max_mps2,
         )
-    ref = Reference(pos, vel, accel, 0.0)
+    ref: Reference = TUPLE_NEW(Reference, (pos, vel, accel, 0.0))
     vehicle = control_tick(st.vehicle, ref, t_s, cfg.vehicle, cfg.disturbance)
     agent = step_agent(st.agent, accel, dt, g.speed_max_mps)
-    info = TickInfo(
-        accel,
-        out.avoiding,
-        out.prohibited_vehicle,
-        out.prohibited_obstacle,
-        active,
-        infeasible,
-        trap.trapped,
-        trap.reason,
+    info: TickInfo = TUPLE_NEW(
+        TickInfo,
+        (
+            accel,
+            out.avoiding,
+            out.prohibited_vehicle,
+            out.prohibited_obstacle,
+            active,
+            infeasible,
+            trap.trapped,
+            trap.reason,
+        ),
     )
-    return OnboardState(vehicle, agent, trap, correction), info
+    nxt: OnboardState = TUPLE_NEW(OnboardState, (vehicle, agent, trap, correction))
+    return nxt, info
 
 
 def _filter_reaches(vel: Vec3, obstacles: Sequence[Obstacle], cfg: OnboardConfig) -> list[float]:
@@ -446,14 +450,17 @@ def fleet_tick(
     infos: list[TickInfo] = []
     for i in range(len(states)):
         heard = in_neighbours[i]
-        inputs = FormationInputs(
-            offsets[i],
-            leader,
-            leader_weights[i],
-            [(w, agents[j], offsets[j]) for j, w in heard],
-            positions[:i] + positions[i + 1 :],
-            velocities[:i] + velocities[i + 1 :],
-            [trapped[j] for j, _ in heard] if anyone_trapped else [],
+        inputs: FormationInputs = TUPLE_NEW(
+            FormationInputs,
+            (
+                offsets[i],
+                leader,
+                leader_weights[i],
+                [(w, agents[j], offsets[j]) for j, w in heard],
+                positions[:i] + positions[i + 1 :],
+                velocities[:i] + velocities[i + 1 :],
+                [trapped[j] for j, _ in heard] if anyone_trapped else [],
+            ),
         )
         nxt, ap, info = vehicle_tick(
             states[i], autopilots[i], t_s, inputs, obstacles, cfg, ap_params

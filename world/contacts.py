@@ -23,7 +23,7 @@ from collections.abc import Sequence
 from typing import NamedTuple
 
 from vehicle_sim.core.barriers import SurfacePoint
-from vehicle_sim.core.rotation import Vec3
+from vehicle_sim.core.rotation import TUPLE_NEW, Vec3
 from vehicle_sim.formation.law import ObstacleContact
 from world.nearest import centroid_enu, nearest_enu
 from world.obstacles import Obstacle
@@ -76,7 +76,7 @@ def sense(
             hit = nearest_enu(ob.distance, pose, ob.bounding_radius_m, x, y, z, reach)
         if hit is not None:
             centre = centroid_enu(pose, ob.centroid_body_m)
-            out.append(Sensed(ob, hit[0], hit[1], centre, own))
+            out.append(TUPLE_NEW(Sensed, (ob, hit[0], hit[1], centre, own)))
     return out
 
 

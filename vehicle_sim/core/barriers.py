@@ -52,7 +52,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from vehicle_sim.core.qp import Row, project
-from vehicle_sim.core.rotation import Vec3
+from vehicle_sim.core.rotation import TUPLE_NEW, Vec3
 
 ROOT_MIN_M = 1e-3
 """Smallest |d - D| under the barrier's square root [m] (keeps it finite at d = D)."""
@@ -267,12 +267,14 @@ def safe_accel(
             )
         )
     if not rows and not pairs:
-        return SafetyOutput(u_law, False, False)
+        none: SafetyOutput = TUPLE_NEW(SafetyOutput, (u_law, False, False))
+        return none
     u = project(u_law, rows + pairs, accel_max_mps2)
     if u is None:
         return SafetyOutput(least_violating(u_law, rows, pairs, accel_max_mps2), True, True)
     changed = (u[0] - u_law[0]) ** 2 + (u[1] - u_law[1]) ** 2 + (u[2] - u_law[2]) ** 2 > 1e-12
-    return SafetyOutput(u, changed, False)
+    out: SafetyOutput = TUPLE_NEW(SafetyOutput, (u, changed, False))
+    return out
 
 
 def least_violating(u_law: Vec3, hard: list[Row], pairs: list[Row], accel_max_mps2: float) -> Vec3:

@@ -40,8 +40,8 @@ import functools
 import math
 from typing import NamedTuple
 
-from vehicle_sim.core.dynamics import TUPLE_NEW as _TUPLE_NEW
 from vehicle_sim.core.params import GRAVITY_MPS2, AirframeParams, AttitudeGains, PositionGains
+from vehicle_sim.core.rotation import TUPLE_NEW as _TUPLE_NEW
 from vehicle_sim.core.rotation import Quat, Vec3, euler_zyx_from_quat, wrap_pi
 
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
@@ -140,7 +140,8 @@ def thrust_vector_to_attitude(
     arg = (fx * s - fy * c) / u
     roll = math.asin(1.0 if arg > 1.0 else (-1.0 if arg < -1.0 else arg))
     pitch = math.atan2(fx * c + fy * s, fz)
-    return AttitudeCommand(u, roll, pitch, yaw_rad, saturated)
+    cmd: AttitudeCommand = _TUPLE_NEW(AttitudeCommand, (u, roll, pitch, yaw_rad, saturated))
+    return cmd
 
 
 def position_control(
@@ -180,11 +181,20 @@ def position_control(
         # the steady work and has no such slow mode)
         near = e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2] <= gains.integral_zone_m**2
         di = dt_s if near else 0.0
-        nxt = PositionState(
-            tuple(_clip(st.integral_m_s[i] + e1[i] * di, lim_i) for i in range(3)),  # type: ignore[arg-type]
-            tuple(_clip(st.dist_hat_mps2[i] + lam * e2[i] * dt_s, lim_d) for i in range(3)),  # type: ignore[arg-type]
+        zi, dh = st.integral_m_s, st.dist_hat_mps2
+        integral = (
+            _clip(zi[0] + e1[0] * di, lim_i),
+            _clip(zi[1] + e1[1] * di, lim_i),
+            _clip(zi[2] + e1[2] * di, lim_i),
         )
-    return PositionOutput(cmd, nxt, e1, e2)
+        dist_hat = (
+            _clip(dh[0] + lam * e2[0] * dt_s, lim_d),
+            _clip(dh[1] + lam * e2[1] * dt_s, lim_d),
+            _clip(dh[2] + lam * e2[2] * dt_s, lim_d),
+        )
+        nxt = _TUPLE_NEW(PositionState, (integral, dist_hat))
+    out: PositionOutput = _TUPLE_NEW(PositionOutput, (cmd, nxt, e1, e2))
+    return out
 
 
 class AttitudeState(NamedTuple):

@@ -21,10 +21,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Final, NamedTuple
+from typing import NamedTuple
 
 from vehicle_sim.core.params import GRAVITY_MPS2, AirframeParams
 from vehicle_sim.core.rotation import (
+    TUPLE_NEW,
     Quat,
     Vec3,
     quat_from_euler_zyx,
@@ -33,10 +34,6 @@ from vehicle_sim.core.rotation import (
 )
 
 Vec4 = tuple[float, float, float, float]
-
-
-TUPLE_NEW: Final = tuple.__new__
-"""Builds a NamedTuple from a tuple of its fields, in order (the hot paths)."""
 
 
 class RigidBodyState(NamedTuple):

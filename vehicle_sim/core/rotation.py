@@ -8,9 +8,16 @@ times more per call, and these run inside the 500 Hz physics step.
 from __future__ import annotations
 
 import math
+from typing import Final
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
+
+TUPLE_NEW: Final = tuple.__new__
+"""Builds a NamedTuple from a tuple of its fields, in order, every field given.
+The control tick's compiled code builds its per-tick NamedTuples with it: a
+NamedTuple's own `__new__` is a Python-level function, slow to call from
+compiled code (about 6 % of a sweep's flight time for a dozen a tick)."""
 
 
 def quat_normalize(q: Quat) -> Quat:

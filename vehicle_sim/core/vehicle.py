@@ -24,7 +24,7 @@ from vehicle_sim.core.control import (
 )
 from vehicle_sim.core.dynamics import RigidBodyState
 from vehicle_sim.core.params import VehicleParams
-from vehicle_sim.core.rotation import Vec3
+from vehicle_sim.core.rotation import TUPLE_NEW, Vec3
 
 
 @dataclass(frozen=True)
@@ -128,4 +128,5 @@ def control_tick(
         )
         rotor_cmd, saturated = dynamics.mix(cmd.thrust_n, torque, air)
         body = integrate(body, rotor_cmd, dt, air, d_acc, d_ang)
-    return VehicleState(body, out.state, att, cmd, saturated, out.e1_m)
+    nxt: VehicleState = TUPLE_NEW(VehicleState, (body, out.state, att, cmd, saturated, out.e1_m))
+    return nxt

@@ -24,7 +24,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from vehicle_sim.core.rotation import Vec3
+from vehicle_sim.core.rotation import TUPLE_NEW, Vec3
 
 PROFILES = ("paper_bump", "potential_gradient")
 
@@ -226,7 +226,10 @@ def formation_accel(
         else:
             s = gains.accel_max_mps2 / norm
             ux, uy, uz = ux * s, uy * s, uz * s
-    return FormationOutput((ux, uy, uz), avoiding, prohibited_u, prohibited_o)
+    out: FormationOutput = TUPLE_NEW(
+        FormationOutput, ((ux, uy, uz), avoiding, prohibited_u, prohibited_o)
+    )
+    return out
 
 
 def _proposed_obstacle_term(
@@ -280,4 +283,5 @@ def step_agent(
     if s > speed_max_mps:
         k = speed_max_mps / s
         vx, vy, vz = vx * k, vy * k, vz * k
-    return AgentState((px, py, pz), (vx, vy, vz))
+    nxt: AgentState = TUPLE_NEW(AgentState, ((px, py, pz), (vx, vy, vz)))
+    return nxt
