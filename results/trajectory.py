@@ -128,10 +128,11 @@ class Trajectory:
         n_t, ids = len(ts), np.asarray(vehicle_ids, dtype=np.int64)
         n, cols = len(ids), [int(v) - 1 for v in ids]
         leaders = [scn.leader.at(float(x)) for x in ts]
-        slots = [
-            [slots_at(ls, scn.schedule.offsets_at(float(x)))[c] for c in cols]
+        every = [  # every vehicle's slot once per sample, then the columns asked
+            slots_at(ls, scn.schedule.offsets_at(float(x)))
             for ls, x in zip(leaders, ts, strict=True)
         ]
+        slots = [[row[c] for c in cols] for row in every]
         poses = [[ob.pose_at(float(x)) for ob in scn.obstacles] for x in ts]
         m = len(scn.obstacles)
         f = np.asarray(flags, dtype=np.int64).reshape(n_t, n)
