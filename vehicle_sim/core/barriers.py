@@ -25,9 +25,10 @@ points (world.contacts: the nearest one and the nearest faces found from
 probes along the agent's motion), each its own constraint. A floor barrier
 keeps agents above `floor_m` once they are there.
 
-D = prohibited radius + margin: the margin covers the tracker's worst error
-(rigid body vs agent), so the body, not only the agent, stays out of the
-zones. The filter's correction of the law's acceleration turns at most at
+D = prohibited radius + margin: the margin is for the tracker's error (rigid
+body vs agent) toward the zone, so that the body, not only the agent, stays
+out of the zones (it covers the measured loss in 95 % of a sweep's worlds,
+not in the worst: README, Measured margins). The filter's correction of the law's acceleration turns at most at
 `jerk_mps3` (`limit_jerk`, applied by vehicle_sim.onboard): a quadrotor's
 tracker cannot follow a command that reverses within a tick
 (it tilts through tens of degrees with its rotors at their limits, and the
@@ -70,9 +71,12 @@ class SafetyParams:
     """Class-K gain of h' >= -gamma h [1/s]: how late, inside the barrier's
     safe set, braking begins."""
     obstacle_margin_m: float = 0.1
-    """Added to r_o: covers the tracker's worst error (0.05 m measured, README)."""
+    """Added to r_o, for the clearance a body loses to its tracker near a zone
+    (results.metrics `max_clearance_lost_m`: p95 0.06 m, at worst 0.28 m over
+    a 200-world sweep, README)."""
     vehicle_margin_m: float = 0.12
-    """Added to r_u: covers both vehicles' tracker errors."""
+    """Added to r_u, for the separation both bodies lose to their trackers
+    (`max_separation_lost_m`: p95 0.11 m, at worst 0.29 m)."""
     probe_m: float = 0.8
     """How far ahead along the agent's motion a concave obstacle is probed for
     more surface points [m]."""
