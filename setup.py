@@ -4,7 +4,8 @@ The flight core (`vehicle_sim/core`: the attitude loop, rotor mixer and
 rigid-body step that run five times per control tick, the safety filter's
 barriers) and the rest of one vehicle's control tick (`vehicle_sim/onboard.py`,
 the formation law and trap monitor in `vehicle_sim/formation`, the obstacle
-sensing in `world/contacts.py` and `world/triangles.py`) are plain typed Python; a regular install
+sensing in `world/contacts.py`, `world/nearest.py` and `world/triangles.py`)
+are plain typed Python; a regular install
 (`pip install .`) also compiles them to C extension modules with mypyc, which
 runs the flight core about 2.5 times faster and gives the same floats bit for
 bit (tests/process/test_compiled_core.py). Everything else stays interpreted.

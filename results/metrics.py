@@ -53,7 +53,10 @@ The safety filter's (all 0 / False when it is off):
   along its agent's path is where its agent was, and loses nothing.
 - max_separation_lost_m: the same for vehicle pairs within NEAR_ZONE_M of r_u:
   the agents' distance minus the bodies' (both vehicles' errors), against
-  the vehicle margin.
+  the vehicle margin. A NaN sample among those makes either figure NaN (as it
+  makes `max_tracker_error_m`), rather than being passed over. Like
+  `max_tracker_error_m`, all four tracker figures are left out of a ground
+  station's metrics.json (no agents in the telemetry).
 """
 
 from __future__ import annotations
@@ -73,7 +76,8 @@ ASSEMBLED_TOLERANCE_M = 0.1
 COMPLETION_WINDOW_S = 5.0
 SWITCH_WINDOW_S = 10.0
 NEAR_ZONE_M = 0.3
-"""`max_tracker_error_near_m` counts samples this close to a prohibited zone [m]."""
+"""`max_tracker_error_near_m`, `max_clearance_lost_m` and `max_separation_lost_m`
+count the samples this close to a prohibited zone [m]."""
 
 
 @dataclass(frozen=True)
@@ -103,8 +107,12 @@ def obstacle_clearance(
     traj: Trajectory, pos_enu_m: np.ndarray | None = None, where: np.ndarray | None = None
 ) -> np.ndarray:
     """[T, N, M] signed distance from each vehicle centre (or each point of
-    `pos_enu_m`, [T, N, 3], e.g. the agents) to each obstacle surface; with
-    `where` ([T, N] bool), only those samples are measured (inf elsewhere)."""
+    `pos_enu_m`, [T, N, 3], e.g. the agents) to each obstacle surface.
+
+    Without `where`, a point farther than 3 m from an obstacle's bounding
+    sphere or box keeps that lower bound (enough for the minima and the
+    thresholds, all below 3 m). With `where` ([T, N, M] bool), only those
+    samples are measured, each exactly (inf elsewhere)."""
     pos = traj.pos_enu_m if pos_enu_m is None else pos_enu_m
     t_n, n = pos.shape[:2]
     out = np.full((t_n, n, len(traj.obstacles)), np.inf)
@@ -129,10 +137,14 @@ def obstacle_clearance(
             )
         )
         far = np.maximum(np.sqrt(bx**2 + by**2 + bz**2) - radius, box)
-        # only the sign of "far" matters for the minimum: beyond 3 m the bound is kept
-        measured = np.ones((t_n, n), dtype=bool) if where is None else np.asarray(where, bool)
+        if where is None:  # beyond 3 m the bound is kept
+            measured = np.ones((t_n, n), dtype=bool)
+            exact = far <= 3.0
+        else:
+            measured = np.asarray(where, bool)[:, :, k]
+            exact = measured & np.isfinite(far)  # a NaN point stays NaN, unqueried
         out[:, :, k] = np.where(measured, far, np.inf)
-        for ti, i in np.argwhere(measured & (far <= 3.0)).tolist():
+        for ti, i in np.argwhere(exact).tolist():
             _, sd = query.nearest(float(bx[ti, i]), float(by[ti, i]), float(bz[ti, i]))
             out[ti, i, k] = sd
     return out
@@ -270,19 +282,24 @@ def _tracker_losses(
     if agent is None:
         return TrackerLosses(None, None)
     airborne = tr.pos_enu_m[:, :, 2] > 0.5
-    lost_clear = 0.0
     near = (clear < params.obstacle_prohibited_m + NEAR_ZONE_M) & airborne[:, :, None]
+    lost_clear = np.zeros(0)
     if near.any():
-        agent_clear = obstacle_clearance(tr, agent, where=np.asarray(near.any(axis=2)))
-        lost_clear = max(0.0, float((agent_clear - clear)[near].max()))
-    lost_sep = 0.0
+        lost_clear = (obstacle_clearance(tr, agent, where=near) - clear)[near]
     agent_seps, pairs = pair_distances(agent)
+    lost_sep = [np.zeros(0)]
     for k, (i, j) in enumerate(pairs):
         close = (seps[:, k] < params.vehicle_prohibited_m + NEAR_ZONE_M) & airborne[:, i]
         close &= airborne[:, j]
-        if close.any():
-            lost_sep = max(lost_sep, float((agent_seps[close, k] - seps[close, k]).max()))
-    return TrackerLosses(lost_clear, lost_sep)
+        lost_sep.append(agent_seps[close, k] - seps[close, k])
+    return TrackerLosses(_worst_gain(lost_clear), _worst_gain(np.concatenate(lost_sep)))
+
+
+def _worst_gain(lost_m: np.ndarray) -> float:
+    """The largest loss, 0 if none is positive (or none was measured); NaN if a
+    sample is NaN."""
+    worst = float(np.max(lost_m)) if lost_m.size else 0.0
+    return 0.0 if worst < 0.0 else worst
 
 
 def _near_zone(

@@ -179,8 +179,10 @@ def summarise(
         [m["max_tracking_error_m"] for m in ms if m["max_tracking_error_m"] is not None]
     )
     def worst(key: str) -> float:
-        got = [m[key] for m in ms if m.get(key) is not None]
-        return max(got) if got else float("nan")
+        """The largest over the worlds that measured it (0.0: none came near a
+        zone; NaN: none measured it, or one measured NaN)."""
+        got = np.asarray([m[key] for m in ms if m.get(key) is not None], dtype=float)
+        return float(got.max()) if got.size else float("nan")
 
     fly = np.asarray([m["wall_time_s"] for m in ms])
     veh_s = np.asarray([m["vehicles"] * m["sim_time_s"] for m in ms])

@@ -115,3 +115,38 @@ def test_a_body_lagging_along_a_wall_loses_no_clearance():
     body[:, 0, 0] -= 0.1
     data.update(pos_enu_m=body, slot_enu_m=body.copy(), agent_pos_enu_m=agent)
     assert compute_metrics(data).max_clearance_lost_m == pytest.approx(0.1)
+
+
+def test_a_nan_agent_sample_near_a_zone_shows_as_nan_not_as_no_loss():
+    data = _trajectory(2, 2, 0.05, 0.3)
+    m = compute_metrics(data)
+    assert m.max_clearance_lost_m is not None and math.isfinite(m.max_clearance_lost_m)
+    near = _signed(_to_body(data["pos_enu_m"], 0.3).reshape(-1, 3)).reshape(-1, 2) < 0.55
+    near &= data["pos_enu_m"][:, :, 2] > 0.5
+    k, i = np.argwhere(near)[0]
+    data["agent_pos_enu_m"][k, i] = np.nan
+    broken = compute_metrics(data)
+    assert broken.max_clearance_lost_m is not None and math.isnan(broken.max_clearance_lost_m)
+
+
+def test_an_agent_far_from_a_concave_obstacle_is_measured_exactly():
+    """Agent above a ring's hole (more than 3 m from its bounding sphere's
+    surface bound), body just above the ring: the loss is the exact
+    difference, not the one a distance lower bound would give."""
+    ring = trimesh.creation.annulus(3.0, 3.5, 1.0)
+    data = _trajectory(3, 1, 0.0, 0.0)
+    samples = len(data["t"])
+    body = np.zeros((samples, 1, 3))
+    body[:, 0] = (3.0, -1.0 + 3.25, 0.9)  # 0.4 m above the ring's top, the ring at (3, -1)
+    agent = np.zeros((samples, 1, 3))
+    agent[:, 0] = (3.0, -1.0, 4.2)  # above the hole
+    data.update(
+        pos_enu_m=body, slot_enu_m=body.copy(), agent_pos_enu_m=agent,
+        obstacle_0_vertices_m=np.asarray(ring.vertices), obstacle_0_faces=np.asarray(ring.faces),
+    )
+    want = float(
+        -trimesh.proximity.signed_distance(ring, [[0.0, 0.0, 4.2]])[0]
+        + trimesh.proximity.signed_distance(ring, [[0.0, 3.25, 0.9]])[0]
+    )
+    assert want > 3.5
+    assert compute_metrics(data).max_clearance_lost_m == pytest.approx(want, abs=1e-6)
