@@ -246,6 +246,8 @@ def compute_metrics(
         seps <= params.vehicle_prohibited_m
     )
     assembled = (err <= ASSEMBLED_TOLERANCE_M).all(axis=1)
+    near_ob = clear < params.obstacle_prohibited_m + NEAR_ZONE_M  # [T, N, M]
+    near_pair = seps < params.vehicle_prohibited_m + NEAR_ZONE_M  # [T, P]
     return Metrics(
         avoidance_time_s=float(any_avoid.sum() * dt),
         max_avoidance_speed_mps=float(speed[any_avoid].max()) if any_avoid.any() else 0.0,
@@ -263,8 +265,8 @@ def compute_metrics(
         max_speed_mps=float(speed.max()),
         sim_time_s=float(t[-1] - t[0]),
         obstacles_interacted=tuple(interacted),
-        **safety_metrics(tr, err, dt, _near_zone(clear, seps, pairs, params))._asdict(),
-        **_tracker_losses(tr, clear, seps, params)._asdict(),
+        **safety_metrics(tr, err, dt, _near_zone(near_ob, near_pair, pairs))._asdict(),
+        **_tracker_losses(tr, clear, seps, near_ob, near_pair)._asdict(),
     )
 
 
@@ -274,23 +276,27 @@ class TrackerLosses(NamedTuple):
 
 
 def _tracker_losses(
-    tr: Trajectory, clear: np.ndarray, seps: np.ndarray, params: MetricParams
+    tr: Trajectory,
+    clear: np.ndarray,
+    seps: np.ndarray,
+    near_ob: np.ndarray,
+    near_pair: np.ndarray,
 ) -> TrackerLosses:
-    """Clearance and separation the bodies lost to their trackers near a zone,
-    airborne (above 0.5 m, as the tracker error); None without the agents."""
+    """Clearance and separation the bodies lost to their trackers near a zone
+    (`near_ob` [T, N, M], `near_pair` [T, P], from compute_metrics), airborne
+    (above 0.5 m, as the tracker error); None without the agents."""
     agent = tr.agent_pos_enu_m
     if agent is None:
         return TrackerLosses(None, None)
     airborne = tr.pos_enu_m[:, :, 2] > 0.5
-    near = (clear < params.obstacle_prohibited_m + NEAR_ZONE_M) & airborne[:, :, None]
+    near = near_ob & airborne[:, :, None]
     lost_clear = np.zeros(0)
     if near.any():
         lost_clear = (obstacle_clearance(tr, agent, where=near) - clear)[near]
-    agent_seps, pairs = pair_distances(agent)
+    agent_seps, pairs = pair_distances(agent)  # the same pairs, in the same order
     lost_sep = [np.zeros(0)]
     for k, (i, j) in enumerate(pairs):
-        close = (seps[:, k] < params.vehicle_prohibited_m + NEAR_ZONE_M) & airborne[:, i]
-        close &= airborne[:, j]
+        close = near_pair[:, k] & airborne[:, i] & airborne[:, j]
         lost_sep.append(agent_seps[close, k] - seps[close, k])
     return TrackerLosses(_worst_gain(lost_clear), _worst_gain(np.concatenate(lost_sep)))
 
@@ -303,17 +309,14 @@ def _worst_gain(lost_m: np.ndarray) -> float:
 
 
 def _near_zone(
-    clear: np.ndarray, seps: np.ndarray, pairs: list[tuple[int, int]], params: MetricParams
+    near_ob: np.ndarray, near_pair: np.ndarray, pairs: list[tuple[int, int]]
 ) -> np.ndarray:
     """[T, N]: the vehicle is within NEAR_ZONE_M of an obstacle's or a
     neighbour's prohibited zone."""
-    near = np.zeros(clear.shape[:2], dtype=bool)
-    if clear.shape[2]:
-        near |= clear.min(axis=2) < params.obstacle_prohibited_m + NEAR_ZONE_M
+    near = np.asarray(near_ob.any(axis=2))
     for k, (i, j) in enumerate(pairs):
-        close = seps[:, k] < params.vehicle_prohibited_m + NEAR_ZONE_M
-        near[:, i] |= close
-        near[:, j] |= close
+        near[:, i] |= near_pair[:, k]
+        near[:, j] |= near_pair[:, k]
     return near
 
 

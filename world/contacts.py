@@ -65,8 +65,9 @@ def sense(
         hit = None
         own = filter_reach_m[k] if filtered else -1.0
         motion = ob.motion
-        still = motion.still_pose
+        still = motion.still_pose  # pose_at's own shortcut, without its Python call
         pose = still if still is not None else motion.pose_at(t_s)
+        centre: Vec3 | None = None
         if apf_reach_m is not None:
             centre = centroid_enu(pose, ob.centroid_body_m)
             if math.dist(centre, pos_enu_m) - ob.centroid_radius_m < apf_reach_m:
@@ -75,7 +76,8 @@ def sense(
         if hit is None and reach > 0.0:
             hit = nearest_enu(ob.distance, pose, ob.bounding_radius_m, x, y, z, reach)
         if hit is not None:
-            centre = centroid_enu(pose, ob.centroid_body_m)
+            if centre is None:
+                centre = centroid_enu(pose, ob.centroid_body_m)
             out.append(TUPLE_NEW(Sensed, (ob, hit[0], hit[1], centre, own)))
     return out
 

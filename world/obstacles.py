@@ -44,7 +44,7 @@ import fcl
 import numpy as np
 import trimesh
 
-from world.nearest import centroid_enu, nearest_enu
+from world.nearest import nearest_enu
 from world.triangles import SCAN_MAX_FACES, closest_on_face, nearest_scan
 
 Vec3 = tuple[float, float, float]
@@ -349,10 +349,6 @@ class Obstacle:
 
     def pose_at(self, t_s: float) -> tuple[Vec3, float]:
         return self.motion.pose_at(t_s)
-
-    def centroid_enu_at(self, t_s: float) -> Vec3:
-        """The mesh centroid in ENU at time t_s."""
-        return centroid_enu(self.motion.pose_at(t_s), self.centroid_body_m)
 
     def nearest_enu(
         self, t_s: float, x: float, y: float, z: float, max_distance_m: float = math.inf

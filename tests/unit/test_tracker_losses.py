@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import trimesh
 from hypothesis import given, settings
+from traj_cases import trajectory_arrays
 
 from results.metrics import NEAR_ZONE_M, MetricParams, compute_metrics
 
@@ -36,20 +37,15 @@ def _trajectory(seed: int, n: int, lag_m: float, yaw_rad: float) -> dict[str, np
     world[..., 0] = c * pos[..., 0] - s * pos[..., 1] + 3.0
     world[..., 1] = s * pos[..., 0] + c * pos[..., 1] - 1.0
     agent = world + rng.normal(0.0, lag_m, world.shape)
-    return {
-        "t": np.arange(samples) * 0.02,
-        "pos_enu_m": world,
-        "vel_enu_mps": np.zeros_like(world),
-        "slot_enu_m": world.copy(),
-        "leader_pos_enu_m": np.zeros((samples, 3)),
-        "avoiding": np.zeros((samples, n), dtype=bool),
-        "agent_pos_enu_m": agent,
-        "obstacle_names": np.asarray(["box"]),
-        "obstacle_pos_enu_m": np.tile([3.0, -1.0, 0.0], (samples, 1, 1)),
-        "obstacle_yaw_rad": np.full((samples, 1), yaw_rad),
-        "obstacle_0_vertices_m": np.asarray(BOX.vertices),
-        "obstacle_0_faces": np.asarray(BOX.faces),
-    }
+    return trajectory_arrays(
+        world,
+        agent,
+        obstacle_names=np.asarray(["box"]),
+        obstacle_pos_enu_m=np.tile([3.0, -1.0, 0.0], (samples, 1, 1)),
+        obstacle_yaw_rad=np.full((samples, 1), yaw_rad),
+        obstacle_0_vertices_m=np.asarray(BOX.vertices),
+        obstacle_0_faces=np.asarray(BOX.faces),
+    )
 
 
 def _to_body(world: np.ndarray, yaw_rad: float) -> np.ndarray:

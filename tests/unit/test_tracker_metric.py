@@ -10,6 +10,7 @@ import hypothesis.strategies as st
 import numpy as np
 import pytest
 from hypothesis import given, settings
+from traj_cases import trajectory_arrays
 
 from results.metrics import NEAR_ZONE_M, MetricParams, compute_metrics
 
@@ -23,16 +24,7 @@ def test_near_zone_tracker_error_is_the_largest_lag_near_a_neighbour(seed, n, sp
     pos[:, :, 0] = np.arange(n) * spacing + rng.normal(0.0, 0.2, (samples, n))
     pos[:, :, 2] = 2.0
     agent = pos + rng.normal(0.0, 0.1, pos.shape)
-    traj = {
-        "t": np.arange(samples) * 0.02,
-        "pos_enu_m": pos,
-        "vel_enu_mps": np.zeros_like(pos),
-        "slot_enu_m": pos.copy(),
-        "leader_pos_enu_m": np.zeros((samples, 3)),
-        "avoiding": np.zeros((samples, n), dtype=bool),
-        "agent_pos_enu_m": agent,
-    }
-    m = compute_metrics(traj)
+    m = compute_metrics(trajectory_arrays(pos, agent))
     limit = MetricParams().vehicle_prohibited_m + NEAR_ZONE_M
     want = 0.0
     for k in range(samples):
