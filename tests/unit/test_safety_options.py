@@ -65,7 +65,9 @@ def test_safety_off_flies_the_paper_law_exactly() -> None:
             assert a.agent == b.agent and a.vehicle.body.pos_enu_m == b.vehicle.body.pos_enu_m
             assert a.trap == NOT_TRAPPED and not b.trap.trapped  # off: no monitor at all
             assert b.correction_enu_mps2 == (0.0, 0.0, 0.0)
-    assert untouched >= 10  # the take-off, at least, is the law's alone
+    # the take-off's first ticks are the law's alone (then the pair barriers of
+    # the 1 m start grid ask, with their 0.34 s hold: barriers.hold_time_s)
+    assert untouched >= 5
 
 
 def _traj(err_last: float, trapped_last: bool, n: int = 3, samples: int = 600) -> dict:

@@ -27,15 +27,17 @@ keeps agents above `floor_m` once they are there.
 
 D = prohibited radius + margin: the margin is for the tracker's error (rigid
 body vs agent) toward the zone, so that the body, not only the agent, stays
-out of the zones (it covers the measured loss in 95 % of a sweep's worlds,
-not in the worst: README, Measured margins). The filter's correction of the law's acceleration turns at most at
-`jerk_mps3` (`limit_jerk`, applied by vehicle_sim.onboard): a quadrotor's
-tracker cannot follow a command that reverses within a tick
-(it tilts through tens of degrees with its rotors at their limits, and the
-body fell 0.3 to 0.5 m behind its agent into two pair zones of a 200-world
-sweep). A command therefore takes up to a tick plus 2 accel_max / jerk to act
-(`hold_time_s`), and `d - D` is reduced by the travel over that time
-(|v| hold). Inside D the same formula with a negative root pushes out.
+out of the zones (it covers the loss measured in 548 of 550 sweep worlds,
+not in two: README, Measured margins). The filter's correction of the law's
+acceleration turns at most at `jerk_mps3` (`limit_jerk`, applied by
+vehicle_sim.onboard): a quadrotor's tracker cannot follow a command that
+swings across the ball in a fraction of a second (it tilts through tens of
+degrees with rotors at their limits, its attitude loop's disturbance
+estimate winds up to its bound, and the body fell 0.3 to 0.5 m behind its
+agent). A command therefore takes up
+to a tick plus 2 accel_max / jerk to act (`hold_time_s`), and `d - D` is
+reduced by the travel over that time (|v| hold). Inside D the same formula
+with a negative root pushes out.
 
 The QP (vehicle_sim.core.qp) minimises |u - u_law|^2. When no u meets every
 constraint within |u| <= accel_max, the agent brakes as hard as allowed,
@@ -72,22 +74,26 @@ class SafetyParams:
     safe set, braking begins."""
     obstacle_margin_m: float = 0.1
     """Added to r_o, for the clearance a body loses to its tracker near a zone
-    (results.metrics `max_clearance_lost_m`: p95 0.06 m, at worst 0.28 m over
-    a 200-world sweep, README)."""
+    (results.metrics `max_clearance_lost_m`: p95 0.04 m over a 200-world
+    sweep; above 0.10 m in 1 of 550 worlds, 0.115 m: README)."""
     vehicle_margin_m: float = 0.12
     """Added to r_u, for the separation both bodies lose to their trackers
-    (`max_separation_lost_m`: p95 0.11 m, at worst 0.29 m)."""
+    (`max_separation_lost_m`: p95 0.06 m; above 0.12 m in 1 of 550 worlds,
+    0.217 m, where the law's own command chattered)."""
     probe_m: float = 0.8
     """How far ahead along the agent's motion a concave obstacle is probed for
     more surface points [m]."""
     floor_m: float = 0.2
     """Height above which an agent is kept [m] (the barrier acts from half this
     height up: below, the agent is on the ground or taking off)."""
-    jerk_mps3: float = 60.0
+    jerk_mps3: float = 30.0
     """The fastest the filter's correction of the law's acceleration may turn
     [m/s^3] (the law's own command goes through unchanged). A full reversal
-    across the 5 m/s^2 ball takes 0.17 s, which the tracker follows (a bound of
-    40 needed the same time for half of it)."""
+    across the 5 m/s^2 ball takes 0.33 s. At 60 (0.17 s), a correction that
+    chattered between constraints and then let go swung the command by
+    9 m/s^2 in 0.2 s; the body, its rotors at their limits, lost up to 0.29 m
+    of clearance or separation to its tracker in a 200-world sweep. At 30 the
+    same sweep's worst is 0.09 / 0.12 m (README, Measured margins)."""
 
 
 def hold_time_s(accel_max_mps2: float, dt_s: float, p: SafetyParams) -> float:
